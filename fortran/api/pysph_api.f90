@@ -1,0 +1,83 @@
+!> The f2py-facing API: flat arrays, scalars and strings only. Every routine returns a status
+!> (0 ok, 2 case error, 3 run failure, 4 I/O error) and a message instead of stopping.
+!> This file is what f2py reads, so it only forwards to api_backend (f2py cannot parse derived
+!> types, pointers or allocatable characters).
+module pysph_api
+  use kinds, only: dp
+  use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
+    backend_info, backend_get_field, backend_describe, backend_kernel
+  implicit none
+  private
+  public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
+  public :: api_describe, api_kernel
+
+contains
+
+  !> Read a case, create its particles, open the results file (out_path '' = none), write frame 0.
+  subroutine api_create(case_path, out_path, handle, status, message)
+    character(len=*), intent(in) :: case_path, out_path
+    integer, intent(out) :: handle, status
+    character(len=2048), intent(out) :: message
+    call backend_create(case_path, out_path, handle, status, message)
+  end subroutine api_create
+
+  !> Read and validate a case file without running it.
+  subroutine api_check_case(case_path, status, message)
+    character(len=*), intent(in) :: case_path
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    call backend_check_case(case_path, status, message)
+  end subroutine api_check_case
+
+  !> Advance n_steps steps (n_steps > 0) or until time t_target, never past the case's end.
+  subroutine api_advance(handle, n_steps, t_target, status, message)
+    integer, intent(in) :: handle, n_steps
+    real(dp), intent(in) :: t_target
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    call backend_advance(handle, n_steps, t_target, status, message)
+  end subroutine api_advance
+
+  !> Write the final frame and run record, close the file, free the handle.
+  subroutine api_finish(handle, status, message)
+    integer, intent(in) :: handle
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    call backend_finish(handle, status, message)
+  end subroutine api_finish
+
+  subroutine api_info(handle, n_particles, n_dimension, step, time, dt, t_end, max_steps, finished)
+    integer, intent(in) :: handle
+    integer, intent(out) :: n_particles, n_dimension, step, max_steps, finished
+    real(dp), intent(out) :: time, dt, t_end
+    call backend_info(handle, n_particles, n_dimension, step, time, dt, t_end, max_steps, finished)
+  end subroutine api_info
+
+  subroutine api_get_field(handle, name, n, values, status, message)
+    integer, intent(in) :: handle, n
+    character(len=*), intent(in) :: name
+    real(dp), intent(out) :: values(n)
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    call backend_get_field(handle, name, n, values, status, message)
+  end subroutine api_get_field
+
+  !> Write the case-parameter table to a file, as 'text' or 'markdown'.
+  subroutine api_describe(path, fmt, status, message)
+    character(len=*), intent(in) :: path, fmt
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    call backend_describe(path, fmt, status, message)
+  end subroutine api_describe
+
+  !> Kernel value and dW/dr; status 2 for an unknown kernel or invalid arguments.
+  subroutine api_kernel(kernel_name, dim, r, h, w, dwdr, status)
+    character(len=*), intent(in) :: kernel_name
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: r, h
+    real(dp), intent(out) :: w, dwdr
+    integer, intent(out) :: status
+    call backend_kernel(kernel_name, dim, r, h, w, dwdr, status)
+  end subroutine api_kernel
+
+end module pysph_api

@@ -1,0 +1,169 @@
+!> sphsim: run a case file and write HDF5 results.
+!>   sphsim CASE.nml [-o OUT.h5] [--quiet]
+!>   sphsim --describe [--markdown]
+!> Exit status: 0 done, 1 usage, 2 bad case input, 3 the run failed, 4 results could not be written.
+program sphsim
+  use, intrinsic :: iso_fortran_env, only: output_unit, error_unit
+  use kinds, only: dp, i8
+  use errors, only: error_t
+  use parameters, only: describe_parameters
+  use simulation, only: simulation_t, simulation_init, simulation_advance, simulation_finish, &
+    simulation_is_finished
+  implicit none
+
+  character(len=:), allocatable :: case_path, out_path, argument
+  logical :: quiet, describe, markdown
+  integer :: k, n_args
+  type(simulation_t), allocatable :: sim
+  type(error_t), allocatable :: error, finish_error
+
+  quiet = .false.
+  describe = .false.
+  markdown = .false.
+  case_path = ''
+  out_path = ''
+  n_args = command_argument_count()
+  k = 1
+  do while (k <= n_args)
+    argument = get_argument(k)
+    select case (argument)
+    case ('-h', '--help')
+      call usage(output_unit)
+      stop
+    case ('-q', '--quiet')
+      quiet = .true.
+    case ('--describe')
+      describe = .true.
+    case ('--markdown')
+      markdown = .true.
+    case ('-o', '--output')
+      if (k == n_args) call usage_error("option '" // argument // "' needs a file name")
+      k = k + 1
+      out_path = get_argument(k)
+    case default
+      if (argument(1:1) == '-') call usage_error("unknown option '" // argument // "'")
+      if (len(case_path) > 0) call usage_error("only one case file can be given")
+      case_path = argument
+    end select
+    k = k + 1
+  end do
+
+  if (describe) then
+    call describe_parameters(output_unit, markdown)
+    stop
+  end if
+  if (len(case_path) == 0) call usage_error('no case file given')
+  if (len(out_path) == 0) out_path = default_output(case_path)
+
+  allocate (sim)
+  call simulation_init(sim, case_path, out_path, error)
+  if (.not. allocated(error)) then
+    if (.not. quiet) write (output_unit, '(a)') 'sphsim: ' // case_path // ' -> ' // out_path // ', ' // &
+      trim(int_text(sim%p%n)) // ' particles'
+    call run_with_progress(sim, quiet, error)
+  end if
+  call simulation_finish(sim, finish_error)
+  if (.not. allocated(error) .and. allocated(finish_error)) call move_alloc(finish_error, error)
+  if (allocated(error)) then
+    write (error_unit, '(a)') 'sphsim: error: ' // error%message
+    if (sim%step > 0 .or. sim%output%frames > 0) write (error_unit, '(a)') 'sphsim: results so far are in ' // &
+      out_path
+    call exit_with(error%status)
+  end if
+  if (.not. quiet) write (output_unit, '(a,i0,a,es10.3,a)') 'sphsim: done, ', sim%step, ' steps to t = ', &
+    sim%time, ', results in ' // out_path
+
+contains
+
+  !> Step through the run, printing step, time, dt and ETA every progress_interval wall seconds.
+  subroutine run_with_progress(sim, quiet, error)
+    type(simulation_t), intent(inout) :: sim
+    logical, intent(in) :: quiet
+    type(error_t), allocatable, intent(out) :: error
+    integer(i8) :: start, last, now, rate
+    real(dp) :: elapsed, fraction, eta
+
+    call system_clock(start, rate)
+    last = start
+    do while (.not. simulation_is_finished(sim))
+      call simulation_advance(sim, 1, 0.0_dp, error)
+      if (allocated(error)) return
+      call system_clock(now)
+      if (.not. quiet .and. real(now - last, dp) / real(rate, dp) >= sim%case%run%progress_interval) then
+        last = now
+        elapsed = real(now - start, dp) / real(rate, dp)
+        fraction = 0.0_dp
+        if (sim%case%run%t_end > 0.0_dp) fraction = sim%time / sim%case%run%t_end
+        if (sim%case%run%n_steps > 0) fraction = max(fraction, real(sim%step, dp) / sim%case%run%n_steps)
+        eta = 0.0_dp
+        if (fraction > 0.0_dp) eta = elapsed * (1.0_dp - fraction) / fraction
+        write (output_unit, '(a,i0,a,es11.4,a,es10.3,a,i0,a,f5.1,a,f0.1,a)') 'step ', sim%step, '  t = ', &
+          sim%time, '  dt = ', sim%dt, '  particles ', sim%p%n, '  ', 100.0_dp * fraction, '%  ETA ', eta, ' s'
+        flush (output_unit)
+      end if
+    end do
+  end subroutine run_with_progress
+
+  function get_argument(index) result(value)
+    integer, intent(in) :: index
+    character(len=:), allocatable :: value
+    integer :: length
+
+    call get_command_argument(index, length=length)
+    allocate (character(len=length) :: value)
+    if (length > 0) call get_command_argument(index, value)
+  end function get_argument
+
+  !> CASE.nml -> CASE.h5 in the current directory.
+  function default_output(path) result(out)
+    character(len=*), intent(in) :: path
+    character(len=:), allocatable :: out
+    integer :: slash, dot
+
+    slash = index(path, '/', back=.true.)
+    dot = index(path, '.', back=.true.)
+    if (dot <= slash) dot = len(path) + 1
+    out = path(slash + 1:dot - 1) // '.h5'
+  end function default_output
+
+  function int_text(value) result(text)
+    integer, intent(in) :: value
+    character(len=16) :: text
+    write (text, '(i0)') value
+  end function int_text
+
+  subroutine usage(unit)
+    integer, intent(in) :: unit
+    write (unit, '(a)') 'usage: sphsim CASE.nml [-o OUT.h5] [--quiet]'
+    write (unit, '(a)') '       sphsim --describe [--markdown]'
+    write (unit, '(a)') ''
+    write (unit, '(a)') 'Runs an SPH case file and writes HDF5 results (H5Part layout).'
+    write (unit, '(a)') '  -o, --output FILE  results file (default: CASE.h5 in the current directory)'
+    write (unit, '(a)') '  -q, --quiet        no progress lines'
+    write (unit, '(a)') '  --describe         print every case parameter: unit, default, allowed values'
+    write (unit, '(a)') '  --markdown         with --describe: as the Markdown of cases/README.md'
+    write (unit, '(a)') 'Exit status: 0 done, 1 usage, 2 bad case, 3 run failed, 4 results not written.'
+  end subroutine usage
+
+  subroutine usage_error(message)
+    character(len=*), intent(in) :: message
+    write (error_unit, '(a)') 'sphsim: ' // message
+    call usage(error_unit)
+    call exit_with(1)
+  end subroutine usage_error
+
+  subroutine exit_with(code)
+    integer, intent(in) :: code
+    select case (code)
+    case (1)
+      error stop 1, quiet=.true.
+    case (2)
+      error stop 2, quiet=.true.
+    case (3)
+      error stop 3, quiet=.true.
+    case default
+      error stop 4, quiet=.true.
+    end select
+  end subroutine exit_with
+
+end program sphsim

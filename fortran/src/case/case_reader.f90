@@ -1,0 +1,603 @@
+!> Reads a case file into a validated case_t. Every value is checked against the parameter table
+!> before any particle exists; a message names the file, line, group, parameter, the bad value and
+!> what is allowed.
+module case_reader
+  use kinds, only: dp
+  use errors, only: error_t, fatal_error, status_case_error
+  use strings, only: to_text
+  use parameters, only: param_def_t, parameter_table, find_parameter, allowed_text, known_groups, &
+    kind_real, kind_integer, kind_string, kind_logical, kind_real_vector
+  use kernel, only: kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+  use namelist_parser, only: nml_group_t, parse_namelist_file, split_items, lower_case
+  use case_type, only: case_t, material_settings_t, generator_settings_t, resolved_param_t, &
+    density_summation, &
+    density_continuity, search_direct, model_ideal_gas, shape_line, shape_rectangle, shape_box
+  implicit none
+  private
+  public :: read_case
+
+  !> What a getter needs to know about the group it reads from.
+  type :: group_context_t
+    character(len=:), allocatable :: path
+    character(len=:), allocatable :: prefix     !< 'run' or 'particles(2)', for the record
+    type(nml_group_t) :: group
+    logical :: present = .false.               !< false: the group is absent, defaults apply
+  end type group_context_t
+
+contains
+
+  subroutine read_case(path, case, error)
+    character(len=*), intent(in) :: path
+    type(case_t), intent(out) :: case
+    type(error_t), allocatable, intent(out) :: error
+
+    type(nml_group_t), allocatable :: groups(:)
+    type(param_def_t), allocatable :: table(:)
+    type(group_context_t) :: context
+    integer :: k, n_run, n_sph, n_material, n_particles, m
+
+    case%path = path
+    call parse_namelist_file(path, groups, case%text, error)
+    if (allocated(error)) return
+    table = parameter_table()
+    allocate (case%resolved(0))
+
+    ! Group names, counts and parameter names first, so a typo is reported before anything else.
+    do k = 1, size(groups)
+      if (.not. is_choice(trim(groups(k)%name), known_groups)) then
+        call fatal_error(error, status_case_error, where(path, groups(k)%line) // "unknown group '&" // &
+          trim(groups(k)%name) // "'; the groups are &run, &sph, &material, &particles")
+        return
+      end if
+      call check_names(path, groups(k), table, error)
+      if (allocated(error)) return
+    end do
+    n_run = count_groups(groups, 'run')
+    n_sph = count_groups(groups, 'sph')
+    n_material = count_groups(groups, 'material')
+    n_particles = count_groups(groups, 'particles')
+    if (n_run /= 1) then
+      call fatal_error(error, status_case_error, path // ": the case needs exactly one '&run' group, found " // &
+        to_text(n_run))
+      return
+    end if
+    if (n_sph > 1) then
+      call fatal_error(error, status_case_error, path // ": at most one '&sph' group is allowed, found " // &
+        to_text(n_sph))
+      return
+    end if
+    if (n_material < 1 .or. n_particles < 1) then
+      call fatal_error(error, status_case_error, path // &
+        ": the case needs at least one '&material' and one '&particles' group")
+      return
+    end if
+
+    call open_group(path, groups, 'run', 1, context)
+    call read_run(context, table, case, error)
+    if (allocated(error)) return
+    call open_group(path, groups, 'sph', 1, context)
+    call read_sph(context, table, case, error)
+    if (allocated(error)) return
+
+    allocate (case%materials(n_material))
+    do m = 1, n_material
+      call open_group(path, groups, 'material', m, context)
+      context%prefix = 'material(' // to_text(m) // ')'
+      call read_material(context, table, case, case%materials(m), error)
+      if (allocated(error)) return
+      do k = 1, m - 1
+        if (case%materials(k)%id == case%materials(m)%id) then
+          call fatal_error(error, status_case_error, where(path, context%group%line) // &
+            "&material: id " // to_text(case%materials(m)%id) // " is defined twice")
+          return
+        end if
+      end do
+    end do
+
+    allocate (case%generators(n_particles))
+    do m = 1, n_particles
+      call open_group(path, groups, 'particles', m, context)
+      context%prefix = 'particles(' // to_text(m) // ')'
+      call read_generator(context, table, case, case%generators(m), error)
+      if (allocated(error)) return
+    end do
+  end subroutine read_case
+
+  subroutine read_run(context, table, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+
+    call get_string(context, table, 'name', case%run%name, case, error)
+    if (allocated(error)) return
+    call get_integer(context, table, 'dimension', case%run%dimension, case, error)
+    if (allocated(error)) return
+    call get_string(context, table, 'geometry', case%run%geometry, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 't_end', case%run%t_end, case, error)
+    if (allocated(error)) return
+    call get_integer(context, table, 'n_steps', case%run%n_steps, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'dt', case%run%dt, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'cfl', case%run%cfl, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'dt_min', case%run%dt_min, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'output_interval', case%run%output_interval, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'progress_interval', case%run%progress_interval, case, error)
+    if (allocated(error)) return
+    if (case%run%t_end <= 0.0_dp .and. case%run%n_steps <= 0) then
+      call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+        "&run: the run has no end: set t_end > 0 or n_steps > 0")
+      return
+    end if
+  end subroutine read_run
+
+  subroutine read_sph(context, table, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: text
+
+    call get_string(context, table, 'kernel', case%sph%kernel_name, case, error)
+    if (allocated(error)) return
+    select case (case%sph%kernel_name)
+    case ('cubic_spline')
+      case%sph%kernel = kernel_cubic_spline
+    case ('quintic_spline')
+      case%sph%kernel = kernel_quintic_spline
+    case ('wendland_c2')
+      case%sph%kernel = kernel_wendland_c2
+    end select
+    call get_string(context, table, 'density', text, case, error)
+    if (allocated(error)) return
+    select case (text)
+    case ('summation')
+      case%sph%density = density_summation
+    case ('continuity')
+      case%sph%density = density_continuity
+    end select
+    call get_string(context, table, 'search', text, case, error)
+    if (allocated(error)) return
+    case%sph%search = search_direct
+    call get_real(context, table, 'h_factor', case%sph%h_factor, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'alpha', case%sph%alpha, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'beta', case%sph%beta, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'eta', case%sph%eta, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'xsph_epsilon', case%sph%xsph_epsilon, case, error)
+    if (allocated(error)) return
+  end subroutine read_sph
+
+  subroutine read_material(context, table, case, material, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(material_settings_t), intent(out) :: material
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: model
+
+    call get_integer(context, table, 'id', material%id, case, error)
+    if (allocated(error)) return
+    call get_string(context, table, 'model', model, case, error)
+    if (allocated(error)) return
+    select case (model)
+    case ('ideal_gas')
+      material%model = model_ideal_gas
+      call get_real(context, table, 'gamma', material%gamma, case, error)
+      if (allocated(error)) return
+    end select
+  end subroutine read_material
+
+  subroutine read_generator(context, table, case, generator, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(generator_settings_t), intent(out) :: generator
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: shape
+    integer :: d, k, dim, line
+
+    dim = case%run%dimension
+    call get_string(context, table, 'shape', shape, case, error)
+    if (allocated(error)) return
+    select case (shape)
+    case ('line')
+      generator%shape = shape_line
+    case ('rectangle')
+      generator%shape = shape_rectangle
+    case ('box')
+      generator%shape = shape_box
+    end select
+    if (generator%shape /= dim) then
+      call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+        "&particles: shape '" // shape // "' does not fit dimension " // to_text(dim) // &
+        "; use 'line' in 1D, 'rectangle' in 2D, 'box' in 3D")
+      return
+    end if
+    call get_integer(context, table, 'material', generator%material, case, error)
+    if (allocated(error)) return
+    generator%material_index = 0
+    do k = 1, size(case%materials)
+      if (case%materials(k)%id == generator%material) generator%material_index = k
+    end do
+    if (generator%material_index == 0) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'material')) // &
+        "&particles: material = " // to_text(generator%material) // " is not defined by any &material group")
+      return
+    end if
+    call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
+    if (allocated(error)) return
+    call get_vector(context, table, 'x_max', dim, generator%x_max, case, error)
+    if (allocated(error)) return
+    do d = 1, dim
+      if (generator%x_max(d) <= generator%x_min(d)) then
+        line = entry_line(context, 'x_max')
+        call fatal_error(error, status_case_error, where(context%path, line) // &
+          "&particles: x_max must exceed x_min in every direction; component " // to_text(d) // " is " // &
+          to_text(generator%x_max(d)) // " <= " // to_text(generator%x_min(d)))
+        return
+      end if
+    end do
+    call get_real(context, table, 'spacing', generator%spacing, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'offset', generator%offset, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'density', generator%density, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'energy', generator%energy, case, error)
+    if (allocated(error)) return
+    call get_vector(context, table, 'velocity', dim, generator%velocity, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'h', generator%h, case, error)
+    if (allocated(error)) return
+  end subroutine read_generator
+
+  ! ---------------------------------------------------------------------------------------------
+  ! Getters: find the entry (or the default), convert, check the range, record the result.
+
+  subroutine get_string(context, table, name, value, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    character(len=:), allocatable, intent(out) :: value
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n
+
+    call lookup(context, table, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n /= 1) then
+      call bad_value(context, def, raw, line, 'expected one text value', error)
+      return
+    end if
+    value = unquote(trim(items(1)))
+    if (len(def%choices) > 0) then
+      value = trim(lower_case(value))
+      if (.not. is_choice(value, def%choices)) then
+        call bad_value(context, def, raw, line, 'not an allowed choice', error)
+        return
+      end if
+    end if
+    call record(case, context, def, text=value)
+  end subroutine get_string
+
+  subroutine get_integer(context, table, name, value, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    integer, intent(out) :: value
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat
+
+    value = 0
+    call lookup(context, table, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    iostat = 1
+    if (n == 1) then
+      if (verify(trim(items(1)), '+-0123456789') == 0) read (items(1), *, iostat=iostat) value
+    end if
+    if (iostat /= 0) then
+      call bad_value(context, def, raw, line, 'expected one integer', error)
+      return
+    end if
+    call check_range(context, def, raw, line, real(value, dp), error)
+    if (allocated(error)) return
+    call record(case, context, def, values=[real(value, dp)])
+  end subroutine get_integer
+
+  subroutine get_real(context, table, name, value, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    real(dp), intent(out) :: value
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat
+
+    value = 0.0_dp
+    call lookup(context, table, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    iostat = 1
+    if (n == 1) call read_number(items(1), value, iostat)
+    if (iostat /= 0) then
+      call bad_value(context, def, raw, line, 'expected one number', error)
+      return
+    end if
+    call check_range(context, def, raw, line, value, error)
+    if (allocated(error)) return
+    call record(case, context, def, values=[value])
+  end subroutine get_real
+
+  !> A vector takes 1 to `dim` components; the rest stay 0.
+  subroutine get_vector(context, table, name, dim, value, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: dim
+    real(dp), intent(out) :: value(3)
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat, k
+
+    value = 0.0_dp
+    call lookup(context, table, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n < 1 .or. n > dim) then
+      call bad_value(context, def, raw, line, 'expected 1 to ' // to_text(dim) // &
+        ' numbers (one per dimension)', error)
+      return
+    end if
+    do k = 1, n
+      call read_number(items(k), value(k), iostat)
+      if (iostat /= 0) then
+        call bad_value(context, def, raw, line, "component '" // trim(items(k)) // "' is not a number", error)
+        return
+      end if
+    end do
+    ! A single value given for a vector that defaults to 0 sets the first component only.
+    call record(case, context, def, values=value(1:dim))
+  end subroutine get_vector
+
+  !> Find the raw text of a parameter, or its default; fail if a required one is missing.
+  subroutine lookup(context, table, name, def, raw, line, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    type(param_def_t), intent(out) :: def
+    character(len=:), allocatable, intent(out) :: raw
+    integer, intent(out) :: line
+    type(error_t), allocatable, intent(out) :: error
+    integer :: index, k
+
+    index = find_parameter(table, context%group%name, name)
+    def = table(index)
+    line = context%group%line
+    if (context%present) then
+      do k = 1, size(context%group%entries)
+        if (context%group%entries(k)%key == name) then
+          raw = context%group%entries(k)%value
+          line = context%group%entries(k)%line
+          if (len_trim(raw) == 0) then
+            call fatal_error(error, status_case_error, where(context%path, line) // "&" // &
+              context%group%name // ": parameter '" // name // "' has no value; allowed: " // &
+              allowed_text(def) // " (" // def%help // ")")
+          end if
+          return
+        end if
+      end do
+    end if
+    if (def%required) then
+      call fatal_error(error, status_case_error, where(context%path, context%group%line) // "&" // &
+        context%group%name // ": required parameter '" // name // "' is missing (" // def%help // &
+        "; unit " // def%unit // "; allowed: " // allowed_text(def) // ")")
+      return
+    end if
+    raw = def%default
+  end subroutine lookup
+
+  subroutine check_range(context, def, raw, line, value, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: def
+    character(len=*), intent(in) :: raw
+    integer, intent(in) :: line
+    real(dp), intent(in) :: value
+    type(error_t), allocatable, intent(out) :: error
+    logical :: inside
+
+    inside = value == value
+    if (def%has_lower) then
+      if (def%lower_inclusive) then
+        inside = inside .and. value >= def%lower
+      else
+        inside = inside .and. value > def%lower
+      end if
+    end if
+    if (def%has_upper) then
+      if (def%upper_inclusive) then
+        inside = inside .and. value <= def%upper
+      else
+        inside = inside .and. value < def%upper
+      end if
+    end if
+    if (.not. inside) call bad_value(context, def, raw, line, 'out of range', error)
+  end subroutine check_range
+
+  subroutine bad_value(context, def, raw, line, reason, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: def
+    character(len=*), intent(in) :: raw, reason
+    integer, intent(in) :: line
+    type(error_t), allocatable, intent(out) :: error
+
+    call fatal_error(error, status_case_error, where(context%path, line) // "&" // context%group%name // &
+      ": " // def%name // " = " // trim(raw) // " is " // reason // "; allowed: " // allowed_text(def) // &
+      " (" // def%help // ", unit " // def%unit // ")")
+  end subroutine bad_value
+
+  subroutine record(case, context, def, text, values)
+    type(case_t), intent(inout) :: case
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: def
+    character(len=*), intent(in), optional :: text
+    real(dp), intent(in), optional :: values(:)
+    type(resolved_param_t) :: item
+
+    item%key = context%prefix // '.' // def%name
+    item%kind = def%kind
+    item%text = ''
+    if (present(text)) item%text = text
+    if (present(values)) then
+      item%values = values
+    else
+      allocate (item%values(0))
+    end if
+    case%resolved = [case%resolved, item]
+  end subroutine record
+
+  ! ---------------------------------------------------------------------------------------------
+
+  !> Every parameter of a group must be in the table, once.
+  subroutine check_names(path, group, table, error)
+    character(len=*), intent(in) :: path
+    type(nml_group_t), intent(in) :: group
+    type(param_def_t), intent(in) :: table(:)
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: names
+    integer :: k, j
+
+    do k = 1, size(group%entries)
+      if (find_parameter(table, group%name, group%entries(k)%key) == 0) then
+        names = ''
+        do j = 1, size(table)
+          if (table(j)%group == group%name) then
+            if (len(names) > 0) names = names // ', '
+            names = names // table(j)%name
+          end if
+        end do
+        call fatal_error(error, status_case_error, where(path, group%entries(k)%line) // "&" // group%name // &
+          ": unknown parameter '" // group%entries(k)%key // "'; known: " // names)
+        return
+      end if
+      do j = 1, k - 1
+        if (group%entries(j)%key == group%entries(k)%key) then
+          call fatal_error(error, status_case_error, where(path, group%entries(k)%line) // "&" // &
+            group%name // ": parameter '" // group%entries(k)%key // "' is given twice (first on line " // &
+            to_text(group%entries(j)%line) // ")")
+          return
+        end if
+      end do
+    end do
+  end subroutine check_names
+
+  subroutine open_group(path, groups, name, instance, context)
+    character(len=*), intent(in) :: path
+    type(nml_group_t), intent(in) :: groups(:)
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: instance
+    type(group_context_t), intent(out) :: context
+    integer :: k
+
+    context%path = path
+    context%prefix = name
+    context%present = .false.
+    context%group%name = name
+    context%group%line = 0
+    allocate (context%group%entries(0))
+    do k = 1, size(groups)
+      if (trim(groups(k)%name) == name .and. groups(k)%instance == instance) then
+        context%group = groups(k)
+        context%group%name = name
+        context%present = .true.
+        return
+      end if
+    end do
+  end subroutine open_group
+
+  integer function entry_line(context, name) result(line)
+    type(group_context_t), intent(in) :: context
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    line = context%group%line
+    do k = 1, size(context%group%entries)
+      if (context%group%entries(k)%key == name) line = context%group%entries(k)%line
+    end do
+  end function entry_line
+
+  integer function count_groups(groups, name) result(n)
+    type(nml_group_t), intent(in) :: groups(:)
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    n = 0
+    do k = 1, size(groups)
+      if (trim(groups(k)%name) == name) n = n + 1
+    end do
+  end function count_groups
+
+  !> A real from text; Fortran's d exponent is accepted, anything else that is not a number fails.
+  subroutine read_number(text, value, iostat)
+    character(len=*), intent(in) :: text
+    real(dp), intent(out) :: value
+    integer, intent(out) :: iostat
+
+    value = 0.0_dp
+    iostat = 1
+    if (verify(trim(text), '+-.0123456789eEdD') /= 0 .or. len_trim(text) == 0) return
+    if (scan(trim(text), '0123456789') == 0) return
+    read (text, *, iostat=iostat) value
+  end subroutine read_number
+
+  logical function is_choice(value, choices)
+    character(len=*), intent(in) :: value, choices
+    is_choice = index('|' // choices // '|', '|' // value // '|') > 0 .and. len(value) > 0 &
+      .and. index(value, '|') == 0
+  end function is_choice
+
+  function unquote(text) result(value)
+    character(len=*), intent(in) :: text
+    character(len=:), allocatable :: value
+    integer :: n
+
+    n = len(text)
+    value = text
+    if (n >= 2) then
+      if ((text(1:1) == "'" .and. text(n:n) == "'") .or. (text(1:1) == '"' .and. text(n:n) == '"')) &
+        value = text(2:n - 1)
+    end if
+  end function unquote
+
+  function where(path, line) result(text)
+    character(len=*), intent(in) :: path
+    integer, intent(in) :: line
+    character(len=:), allocatable :: text
+    text = path // ':' // to_text(line) // ': '
+  end function where
+
+
+end module case_reader

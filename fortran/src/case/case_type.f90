@@ -1,0 +1,82 @@
+!> The validated description of a case, as read from its namelist file. Nothing here is raw text:
+!> models and methods are resolved to integer codes the solver selects on at run time.
+module case_type
+  use kinds, only: dp
+  use kernel, only: kernel_cubic_spline
+  implicit none
+  private
+  public :: case_t, run_settings_t, sph_settings_t, material_settings_t, generator_settings_t
+  public :: resolved_param_t
+  public :: density_summation, density_continuity
+  public :: search_direct
+  public :: model_ideal_gas
+  public :: shape_line, shape_rectangle, shape_box
+
+  integer, parameter :: density_summation = 1, density_continuity = 2
+  integer, parameter :: search_direct = 1
+  integer, parameter :: model_ideal_gas = 1
+  integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
+
+  type :: run_settings_t
+    character(len=:), allocatable :: name
+    integer :: dimension = 1
+    character(len=:), allocatable :: geometry
+    real(dp) :: t_end = 0.0_dp
+    integer :: n_steps = 0
+    real(dp) :: dt = 0.0_dp
+    real(dp) :: cfl = 0.3_dp
+    real(dp) :: dt_min = 0.0_dp
+    real(dp) :: output_interval = 0.0_dp
+    real(dp) :: progress_interval = 5.0_dp
+  end type run_settings_t
+
+  type :: sph_settings_t
+    integer :: kernel = kernel_cubic_spline
+    character(len=:), allocatable :: kernel_name
+    integer :: density = density_summation
+    integer :: search = search_direct
+    real(dp) :: h_factor = 1.5_dp
+    real(dp) :: alpha = 1.0_dp
+    real(dp) :: beta = 1.0_dp
+    real(dp) :: eta = 0.1_dp
+    real(dp) :: xsph_epsilon = 0.0_dp
+  end type sph_settings_t
+
+  type :: material_settings_t
+    integer :: id = 1
+    integer :: model = model_ideal_gas
+    real(dp) :: gamma = 1.4_dp
+  end type material_settings_t
+
+  type :: generator_settings_t
+    integer :: shape = shape_line
+    integer :: material = 1            !< material id as written in the case
+    integer :: material_index = 1      !< position in case%materials
+    real(dp) :: x_min(3) = 0.0_dp, x_max(3) = 0.0_dp
+    real(dp) :: spacing = 0.0_dp
+    real(dp) :: offset = 0.5_dp
+    real(dp) :: density = 0.0_dp
+    real(dp) :: energy = 0.0_dp
+    real(dp) :: velocity(3) = 0.0_dp
+    real(dp) :: h = 0.0_dp
+  end type generator_settings_t
+
+  !> A parameter as resolved (given or defaulted), recorded in the results file.
+  type :: resolved_param_t
+    character(len=:), allocatable :: key     !< 'run.dimension', 'particles(2).spacing'
+    integer :: kind = 0                      !< parameters%kind_*
+    character(len=:), allocatable :: text    !< value for strings
+    real(dp), allocatable :: values(:)       !< value(s) for numbers and logicals (1/0)
+  end type resolved_param_t
+
+  type :: case_t
+    character(len=:), allocatable :: path
+    character(len=:), allocatable :: text          !< the case file as read
+    type(run_settings_t) :: run
+    type(sph_settings_t) :: sph
+    type(material_settings_t), allocatable :: materials(:)
+    type(generator_settings_t), allocatable :: generators(:)
+    type(resolved_param_t), allocatable :: resolved(:)
+  end type case_t
+
+end module case_type

@@ -1,0 +1,266 @@
+!> The one table of case parameters: name, unit, default, allowed range or choices and help.
+!> The case reader validates against it, `sphsim --describe` prints it and cases/README.md is
+!> generated from it, so the reader, the help and the documentation cannot drift apart.
+module parameters
+  use kinds, only: dp
+  implicit none
+  private
+  public :: param_def_t, parameter_table, find_parameter, describe_parameters, known_groups, allowed_text
+  public :: kind_real, kind_integer, kind_string, kind_logical, kind_real_vector
+
+  integer, parameter :: kind_real = 1
+  integer, parameter :: kind_integer = 2
+  integer, parameter :: kind_string = 3
+  integer, parameter :: kind_logical = 4
+  integer, parameter :: kind_real_vector = 5   !< one to three reals (x, y, z)
+
+  character(len=*), parameter :: known_groups = 'run|sph|material|particles'
+
+  type :: param_def_t
+    character(len=:), allocatable :: group
+    character(len=:), allocatable :: name
+    integer :: kind = kind_real
+    character(len=:), allocatable :: unit
+    character(len=:), allocatable :: default   !< as text; '' for a required parameter
+    logical :: required = .false.
+    logical :: has_lower = .false., has_upper = .false.
+    logical :: lower_inclusive = .true., upper_inclusive = .true.
+    real(dp) :: lower = 0.0_dp, upper = 0.0_dp
+    character(len=:), allocatable :: choices   !< '|'-separated allowed strings; '' = any
+    character(len=:), allocatable :: help
+  end type param_def_t
+
+contains
+
+  !> Build one table entry. Bounds: `ge`/`le` inclusive, `gt`/`lt` exclusive.
+  function entry(group, name, kind, unit, default, help, ge, gt, le, lt, choices, required) &
+      result(def)
+    character(len=*), intent(in) :: group, name, unit, default, help
+    integer, intent(in) :: kind
+    real(dp), intent(in), optional :: ge, gt, le, lt
+    character(len=*), intent(in), optional :: choices
+    logical, intent(in), optional :: required
+    type(param_def_t) :: def
+
+    def%group = group
+    def%name = name
+    def%kind = kind
+    def%unit = unit
+    def%default = default
+    def%help = help
+    def%choices = ''
+    if (present(choices)) def%choices = choices
+    if (present(required)) def%required = required
+    if (present(ge)) then
+      def%has_lower = .true.; def%lower = ge; def%lower_inclusive = .true.
+    end if
+    if (present(gt)) then
+      def%has_lower = .true.; def%lower = gt; def%lower_inclusive = .false.
+    end if
+    if (present(le)) then
+      def%has_upper = .true.; def%upper = le; def%upper_inclusive = .true.
+    end if
+    if (present(lt)) then
+      def%has_upper = .true.; def%upper = lt; def%upper_inclusive = .false.
+    end if
+  end function entry
+
+  !> The table itself. Add a parameter here and the reader, --describe and the docs know it.
+  function parameter_table() result(table)
+    type(param_def_t), allocatable :: table(:)
+
+    table = [ &
+      ! ---- &run: what is simulated and for how long
+      entry('run', 'name', kind_string, '-', 'case', 'name of the case, stored in the results'), &
+      entry('run', 'dimension', kind_integer, '-', '', 'number of space dimensions', &
+            ge=1.0_dp, le=3.0_dp, required=.true.), &
+      entry('run', 'geometry', kind_string, '-', 'cartesian', 'coordinate system', &
+            choices='cartesian'), &
+      entry('run', 't_end', kind_real, 's', '0', 'end time; 0 = limited by n_steps only', ge=0.0_dp), &
+      entry('run', 'n_steps', kind_integer, '-', '0', 'number of time steps; 0 = limited by t_end only', &
+            ge=0.0_dp), &
+      entry('run', 'dt', kind_real, 's', '0', 'fixed time step; 0 = CFL-controlled time step', &
+            ge=0.0_dp), &
+      entry('run', 'cfl', kind_real, '-', '0.3', 'Courant number of the CFL time step', &
+            gt=0.0_dp, le=1.0_dp), &
+      entry('run', 'dt_min', kind_real, 's', '0', &
+            'time step below which the run is declared collapsed; 0 = 1e-6 of the first step', &
+            ge=0.0_dp), &
+      entry('run', 'output_interval', kind_real, 's', '0', &
+            'time between output frames; 0 = first and last frame only', ge=0.0_dp), &
+      entry('run', 'progress_interval', kind_real, 's (wall)', '5', &
+            'wall-clock seconds between progress lines of sphsim', gt=0.0_dp), &
+      ! ---- &sph: the discretisation
+      entry('sph', 'kernel', kind_string, '-', 'cubic_spline', 'smoothing kernel', &
+            choices='cubic_spline|quintic_spline|wendland_c2'), &
+      entry('sph', 'density', kind_string, '-', 'summation', &
+            'density by kernel summation (Eq. 15) or the continuity equation (Eq. 14)', &
+            choices='summation|continuity'), &
+      entry('sph', 'search', kind_string, '-', 'direct', 'neighbour search method', &
+            choices='direct'), &
+      entry('sph', 'h_factor', kind_real, '-', '1.5', &
+            'smoothing length / particle spacing, for generators that do not set h', gt=0.0_dp, le=10.0_dp), &
+      entry('sph', 'alpha', kind_real, '-', '1', 'Monaghan artificial viscosity: linear term', ge=0.0_dp), &
+      entry('sph', 'beta', kind_real, '-', '1', 'Monaghan artificial viscosity: quadratic term', ge=0.0_dp), &
+      entry('sph', 'eta', kind_real, '-', '0.1', &
+            'artificial viscosity singularity guard, as a fraction of h', gt=0.0_dp, le=1.0_dp), &
+      entry('sph', 'xsph_epsilon', kind_real, '-', '0', 'XSPH velocity smoothing factor (Monaghan 1989)', &
+            ge=0.0_dp, le=1.0_dp), &
+      ! ---- &material: one group per material
+      entry('material', 'id', kind_integer, '-', '', 'material number, referenced by &particles', &
+            ge=1.0_dp, le=1000.0_dp, required=.true.), &
+      entry('material', 'model', kind_string, '-', '', 'constitutive model', choices='ideal_gas', &
+            required=.true.), &
+      entry('material', 'gamma', kind_real, '-', '1.4', 'ideal gas: ratio of specific heats', &
+            gt=1.0_dp, le=10.0_dp), &
+      ! ---- &particles: one group per particle generator
+      entry('particles', 'shape', kind_string, '-', '', 'lattice generator', &
+            choices='line|rectangle|box', required=.true.), &
+      entry('particles', 'material', kind_integer, '-', '1', 'material id of the particles', &
+            ge=1.0_dp, le=1000.0_dp), &
+      entry('particles', 'x_min', kind_real_vector, 'm', '', 'lower corner of the filled region', &
+            required=.true.), &
+      entry('particles', 'x_max', kind_real_vector, 'm', '', 'upper corner of the filled region', &
+            required=.true.), &
+      entry('particles', 'spacing', kind_real, 'm', '', 'lattice spacing', gt=0.0_dp, required=.true.), &
+      entry('particles', 'offset', kind_real, '-', '0.5', &
+            'lattice offset from x_min in spacings: 0.5 centres particles in their cells, 0 puts one on x_min', &
+            ge=0.0_dp, lt=1.0_dp), &
+      entry('particles', 'density', kind_real, 'kg/m^d', '', 'initial density; mass = density * spacing^d', &
+            gt=0.0_dp, required=.true.), &
+      entry('particles', 'energy', kind_real, 'J/kg', '0', 'initial specific internal energy', ge=0.0_dp), &
+      entry('particles', 'velocity', kind_real_vector, 'm/s', '0', 'initial velocity'), &
+      entry('particles', 'h', kind_real, 'm', '0', 'smoothing length; 0 = h_factor * spacing', ge=0.0_dp) &
+    ]
+  end function parameter_table
+
+  !> Index of a parameter in the table, 0 when the group has no such parameter.
+  pure function find_parameter(table, group, name) result(index)
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: group, name
+    integer :: index
+    integer :: k
+
+    index = 0
+    do k = 1, size(table)
+      if (table(k)%group == group .and. table(k)%name == name) then
+        index = k
+        return
+      end if
+    end do
+  end function find_parameter
+
+  !> Allowed range or choices of a parameter, as text for messages and documentation.
+  function allowed_text(def) result(text)
+    type(param_def_t), intent(in) :: def
+    character(len=:), allocatable :: text
+    character(len=32) :: buffer
+
+    select case (def%kind)
+    case (kind_string)
+      if (len(def%choices) > 0) then
+        text = "one of '" // replace_bars(def%choices) // "'"
+      else
+        text = 'any text'
+      end if
+    case (kind_logical)
+      text = '.true. or .false.'
+    case default
+      text = ''
+      if (def%has_lower) then
+        write (buffer, '(g0)') def%lower
+        text = merge('>= ', '>  ', def%lower_inclusive) // trim(compact(buffer))
+      end if
+      if (def%has_upper) then
+        write (buffer, '(g0)') def%upper
+        if (len(text) > 0) text = text // ' and '
+        text = text // merge('<= ', '<  ', def%upper_inclusive) // trim(compact(buffer))
+      end if
+      if (def%kind == kind_real_vector) then
+        text = '1 to 3 numbers'
+      else if (len(text) == 0) then
+        text = 'any number'
+      end if
+      if (def%kind == kind_integer) text = 'integer ' // text
+    end select
+  end function allowed_text
+
+  function replace_bars(choices) result(text)
+    character(len=*), intent(in) :: choices
+    character(len=:), allocatable :: text
+    integer :: k
+
+    text = ''
+    do k = 1, len(choices)
+      if (choices(k:k) == '|') then
+        text = text // "', '"
+      else
+        text = text // choices(k:k)
+      end if
+    end do
+  end function replace_bars
+
+  !> Shorten g0 output of a whole number ("1.0000000000000000" -> "1").
+  function compact(number) result(text)
+    character(len=*), intent(in) :: number
+    character(len=:), allocatable :: text
+    integer :: last
+
+    text = trim(adjustl(number))
+    if (index(text, 'E') > 0 .or. index(text, 'e') > 0 .or. index(text, '.') == 0) return
+    last = len(text)
+    do while (last > 1 .and. text(last:last) == '0')
+      last = last - 1
+    end do
+    if (text(last:last) == '.') last = last - 1
+    text = text(1:last)
+  end function compact
+
+  !> Write the table to a unit, as plain text (`--describe`) or as Markdown (cases/README.md).
+  subroutine describe_parameters(unit, markdown)
+    integer, intent(in) :: unit
+    logical, intent(in) :: markdown
+    type(param_def_t), allocatable :: table(:)
+    character(len=:), allocatable :: current, default
+    integer :: k
+
+    table = parameter_table()
+    current = ''
+    if (markdown) then
+      write (unit, '(a)') '# Case file reference'
+      write (unit, '(a)') ''
+      write (unit, '(a)') 'Generated by `sphsim --describe --markdown` from the parameter table in'
+      write (unit, '(a)') '`fortran/src/core/parameters.f90`; do not edit by hand.'
+      write (unit, '(a)') ''
+      write (unit, '(a)') 'A case is a Fortran namelist file. `&run` and `&sph` appear at most once;'
+      write (unit, '(a)') '`&material` and `&particles` may repeat, one group per material or generator.'
+      write (unit, '(a)') 'Vectors (`x_min`, `velocity`, ...) take as many components as the dimension.'
+    end if
+    do k = 1, size(table)
+      if (table(k)%group /= current) then
+        current = table(k)%group
+        if (markdown) then
+          write (unit, '(a)') ''
+          write (unit, '(a)') '## &' // current
+          write (unit, '(a)') ''
+          write (unit, '(a)') '| name | unit | default | allowed | description |'
+          write (unit, '(a)') '|---|---|---|---|---|'
+        else
+          write (unit, '(a)') ''
+          write (unit, '(a)') '&' // current
+        end if
+      end if
+      default = table(k)%default
+      if (table(k)%required) default = '(required)'
+      if (table(k)%kind == kind_string .and. .not. table(k)%required) default = "'" // default // "'"
+      if (markdown) then
+        write (unit, '(a)') '| `' // table(k)%name // '` | ' // table(k)%unit // ' | ' // default // &
+          ' | ' // allowed_text(table(k)) // ' | ' // table(k)%help // ' |'
+      else
+        write (unit, '(2x,a,t22,a,t34,a,t50,a)') table(k)%name, table(k)%unit, default, table(k)%help
+        write (unit, '(t50,a)') 'allowed: ' // allowed_text(table(k))
+      end if
+    end do
+  end subroutine describe_parameters
+
+end module parameters

@@ -1,0 +1,81 @@
+!> The leapfrog of the Liu & Liu (2003) code, written for a variable time step.
+!> Each step evaluates the rates at t_n with velocities predicted from the half step,
+!>   v_n = v_{n-1/2} + dt_{n-1}/2 a_{n-1}        (predict)
+!> then kicks and drifts
+!>   v_{n+1/2} = v_{n-1/2} + (dt_{n-1} + dt_n)/2 a_n,   x_{n+1} = x_n + dt_n v_{n+1/2}.
+!> With a fixed step this is exactly the Liu & Liu scheme (first step: v_{1/2} = v_0 + dt/2 a_0).
+!> Energy, and density when it is integrated (continuity), follow the same pattern.
+module leapfrog
+  use kinds, only: dp
+  use particles, only: particles_t
+  implicit none
+  private
+  public :: start_leapfrog, predict, kick, drift
+
+contains
+
+  !> Half-step state = initial state; no rates yet.
+  subroutine start_leapfrog(p)
+    type(particles_t), intent(inout) :: p
+
+    p%v_half = p%v
+    p%e_half = p%e
+    p%rho_half = p%rho
+    p%a = 0.0_dp
+    p%de = 0.0_dp
+    p%drho = 0.0_dp
+  end subroutine start_leapfrog
+
+  subroutine predict(p, dt_previous, integrate_density)
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: dt_previous
+    logical, intent(in) :: integrate_density
+    integer :: i
+    real(dp) :: half
+
+    half = 0.5_dp * dt_previous
+    !$omp parallel do default(none) shared(p, half, integrate_density) private(i) schedule(static)
+    do i = 1, p%n
+      p%v(:, i) = p%v_half(:, i) + half * p%a(:, i)
+      p%e(i) = p%e_half(i) + half * p%de(i)
+      if (integrate_density) p%rho(i) = p%rho_half(i) + half * p%drho(i)
+    end do
+    !$omp end parallel do
+  end subroutine predict
+
+  subroutine kick(p, dt_previous, dt, integrate_density)
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: dt_previous, dt
+    logical, intent(in) :: integrate_density
+    integer :: i
+    real(dp) :: span
+
+    span = 0.5_dp * (dt_previous + dt)
+    !$omp parallel do default(none) shared(p, span, integrate_density) private(i) schedule(static)
+    do i = 1, p%n
+      p%v_half(:, i) = p%v_half(:, i) + span * p%a(:, i)
+      p%e_half(i) = p%e_half(i) + span * p%de(i)
+      if (integrate_density) p%rho_half(i) = p%rho_half(i) + span * p%drho(i)
+    end do
+    !$omp end parallel do
+  end subroutine kick
+
+  !> x_{n+1} = x_n + dt * x_dot, with x_dot = v_{n+1/2} or its XSPH-smoothed form.
+  subroutine drift(p, dt, use_x_dot)
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: dt
+    logical, intent(in) :: use_x_dot
+    integer :: i
+
+    !$omp parallel do default(none) shared(p, dt, use_x_dot) private(i) schedule(static)
+    do i = 1, p%n
+      if (use_x_dot) then
+        p%x(:, i) = p%x(:, i) + dt * p%x_dot(:, i)
+      else
+        p%x(:, i) = p%x(:, i) + dt * p%v_half(:, i)
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine drift
+
+end module leapfrog

@@ -1,0 +1,78 @@
+!> Time step control and the checks that stop a failing run with a clear message.
+module time_step
+  use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
+  use kinds, only: dp
+  use particles, only: particles_t
+  use strings, only: to_text
+  implicit none
+  private
+  public :: cfl_time_step, find_non_finite
+
+contains
+
+  !> dt = C_cfl min_i min( h_i / (c_i + |v_i|), sqrt(h_i / |a_i|) )  (Monaghan 1992; thesis,
+  !> time step of the explicit scheme). Returns huge() when nothing limits the step.
+  real(dp) function cfl_time_step(p, cfl) result(dt)
+    type(particles_t), intent(in) :: p
+    real(dp), intent(in) :: cfl
+    integer :: i
+    real(dp) :: speed, accel, limit
+
+    limit = huge(1.0_dp)
+    !$omp parallel do default(none) shared(p) private(i, speed, accel) reduction(min:limit) schedule(static)
+    do i = 1, p%n
+      speed = p%c(i) + sqrt(sum(p%v(:, i)**2))
+      if (speed > 0.0_dp) limit = min(limit, p%h(i) / speed)
+      accel = sqrt(sum(p%a(:, i)**2))
+      if (accel > 0.0_dp) limit = min(limit, sqrt(p%h(i) / accel))
+    end do
+    !$omp end parallel do
+    dt = limit
+    if (limit < huge(1.0_dp)) dt = cfl * limit
+  end function cfl_time_step
+
+  !> First non-finite value, as 'particle <id> field <name> = <value>'; '' if all are finite.
+  !> Checked in index order so the report does not depend on the thread count.
+  function find_non_finite(p) result(report)
+    type(particles_t), intent(in) :: p
+    character(len=:), allocatable :: report
+    integer :: i
+
+    report = ''
+    do i = 1, p%n
+      if (.not. all(ieee_is_finite(p%x(:, i)))) then
+        report = describe(p, i, 'x', p%x(:, i))
+      else if (.not. all(ieee_is_finite(p%v(:, i)))) then
+        report = describe(p, i, 'v', p%v(:, i))
+      else if (.not. all(ieee_is_finite(p%a(:, i)))) then
+        report = describe(p, i, 'acceleration', p%a(:, i))
+      else if (.not. ieee_is_finite(p%rho(i)) .or. p%rho(i) <= 0.0_dp) then
+        report = describe(p, i, 'rho', [p%rho(i)])
+      else if (.not. ieee_is_finite(p%p(i))) then
+        report = describe(p, i, 'p', [p%p(i)])
+      else if (.not. ieee_is_finite(p%e(i))) then
+        report = describe(p, i, 'e', [p%e(i)])
+      else if (.not. ieee_is_finite(p%de(i))) then
+        report = describe(p, i, 'de/dt', [p%de(i)])
+      end if
+      if (len(report) > 0) return
+    end do
+  end function find_non_finite
+
+  function describe(p, i, field, values) result(text)
+    type(particles_t), intent(in) :: p
+    integer, intent(in) :: i
+    character(len=*), intent(in) :: field
+    real(dp), intent(in) :: values(:)
+    character(len=:), allocatable :: text
+    character(len=64) :: buffer
+    integer :: k
+
+    text = 'particle ' // to_text(p%id(i)) // ' field ' // field // ' ='
+    do k = 1, size(values)
+      write (buffer, '(g0)') values(k)
+      text = text // ' ' // trim(adjustl(buffer))
+    end do
+  end function describe
+
+end module time_step

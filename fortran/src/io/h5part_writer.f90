@@ -1,0 +1,244 @@
+!> Results in HDF5 with the H5Part layout (ParaView and VisIt read it directly): one group
+!> `Step#<k>` per frame with attribute `TimeValue` and 1-D datasets per field, in particle-id
+!> order; `/case` holds the case text and every resolved parameter as attributes; `/run` holds
+!> the code version, status and timings. The file is flushed after every frame, so a run that
+!> is killed loses at most the frame being written.
+module h5part_writer
+  use hdf5
+  use kinds, only: dp
+  use errors, only: error_t, fatal_error, status_io_error
+  use strings, only: to_text
+  use case_type, only: case_t
+  use parameters, only: kind_string
+  implicit none
+  private
+  public :: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, h5part_close
+  public :: run_record_t
+
+  type :: h5part_file_t
+    integer(hid_t) :: file_id = -1
+    integer(hid_t) :: run_id = -1
+    integer :: frames = 0
+    logical :: is_open = .false.
+    character(len=:), allocatable :: path
+  end type h5part_file_t
+
+  !> What /run records.
+  type :: run_record_t
+    character(len=:), allocatable :: status
+    integer :: steps = 0
+    real(dp) :: time = 0.0_dp
+    integer :: threads = 1
+    real(dp) :: wall(6) = 0.0_dp   !< search, density, forces, update, output, total
+  end type run_record_t
+
+  character(len=*), parameter :: code_version = 'pysph-fortran 0.1.0'
+  character(len=*), parameter :: wall_names(6) = [character(len=12) :: 'wall_search', 'wall_density', &
+    'wall_forces', 'wall_update', 'wall_output', 'wall_total']
+
+contains
+
+  subroutine h5part_create(file, path, case, error)
+    type(h5part_file_t), intent(inout) :: file
+    character(len=*), intent(in) :: path
+    type(case_t), intent(in) :: case
+    type(error_t), allocatable, intent(out) :: error
+    integer :: status, k
+    integer(hid_t) :: case_id
+
+    file%path = path
+    call h5open_f(status)
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, 'cannot initialise the HDF5 library')
+      return
+    end if
+    call h5fcreate_f(path, H5F_ACC_TRUNC_F, file%file_id, status)
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, "cannot create results file '" // path // "'")
+      return
+    end if
+    file%is_open = .true.
+    file%frames = 0
+
+    call h5gcreate_f(file%file_id, 'case', case_id, status)
+    if (status == 0) call write_string_attribute(case_id, 'text', case%text, status)
+    if (status == 0) call write_string_attribute(case_id, 'path', case%path, status)
+    do k = 1, size(case%resolved)
+      if (status /= 0) exit
+      if (case%resolved(k)%kind == kind_string) then
+        call write_string_attribute(case_id, case%resolved(k)%key, case%resolved(k)%text, status)
+      else if (size(case%resolved(k)%values) == 1 .and. is_whole(case%resolved(k)%values(1)) .and. &
+               is_integer_kind(case%resolved(k)%kind)) then
+        call write_integer_attribute(case_id, case%resolved(k)%key, nint(case%resolved(k)%values(1)), status)
+      else
+        call write_real_attribute(case_id, case%resolved(k)%key, case%resolved(k)%values, status)
+      end if
+    end do
+    if (status == 0) call h5gclose_f(case_id, status)
+    if (status == 0) call h5gcreate_f(file%file_id, 'run', file%run_id, status)
+    if (status == 0) call write_string_attribute(file%run_id, 'code_version', code_version, status)
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, "cannot write the case record to '" // path // "'")
+      return
+    end if
+  end subroutine h5part_create
+
+  logical function is_whole(value)
+    real(dp), intent(in) :: value
+    is_whole = abs(value) < 2.0e9_dp .and. value == aint(value)
+  end function is_whole
+
+  logical function is_integer_kind(kind)
+    use parameters, only: kind_integer
+    integer, intent(in) :: kind
+    is_integer_kind = kind == kind_integer
+  end function is_integer_kind
+
+  !> Write one frame. `real_fields`/`int_fields` are (n, k) with their names.
+  subroutine h5part_write_frame(file, time, step, real_names, real_fields, int_names, int_fields, error)
+    type(h5part_file_t), intent(inout) :: file
+    real(dp), intent(in) :: time
+    integer, intent(in) :: step
+    character(len=*), intent(in) :: real_names(:), int_names(:)
+    real(dp), intent(in) :: real_fields(:, :)
+    integer, intent(in) :: int_fields(:, :)
+    type(error_t), allocatable, intent(out) :: error
+    integer(hid_t) :: group_id, space_id, set_id
+    integer(hsize_t) :: dims(1)
+    integer :: status, k
+    character(len=:), allocatable :: name
+
+    name = 'Step#' // to_text(file%frames)
+    call h5gcreate_f(file%file_id, name, group_id, status)
+    if (status == 0) call write_real_attribute(group_id, 'TimeValue', [time], status)
+    if (status == 0) call write_integer_attribute(group_id, 'Step', step, status)
+    dims(1) = size(real_fields, 1)
+    if (status == 0) call h5screate_simple_f(1, dims, space_id, status)
+    do k = 1, size(real_names)
+      if (status /= 0) exit
+      call h5dcreate_f(group_id, trim(real_names(k)), H5T_NATIVE_DOUBLE, space_id, set_id, status)
+      if (status == 0) call h5dwrite_f(set_id, H5T_NATIVE_DOUBLE, real_fields(:, k), dims, status)
+      if (status == 0) call h5dclose_f(set_id, status)
+    end do
+    do k = 1, size(int_names)
+      if (status /= 0) exit
+      call h5dcreate_f(group_id, trim(int_names(k)), H5T_NATIVE_INTEGER, space_id, set_id, status)
+      if (status == 0) call h5dwrite_f(set_id, H5T_NATIVE_INTEGER, int_fields(:, k), dims, status)
+      if (status == 0) call h5dclose_f(set_id, status)
+    end do
+    if (status == 0) call h5sclose_f(space_id, status)
+    if (status == 0) call h5gclose_f(group_id, status)
+    if (status == 0) call h5fflush_f(file%file_id, H5F_SCOPE_GLOBAL_F, status)
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, "cannot write frame " // name // " to '" // file%path // "'")
+      return
+    end if
+    file%frames = file%frames + 1
+  end subroutine h5part_write_frame
+
+  !> (Re)write the /run record and flush.
+  subroutine h5part_write_run(file, record, error)
+    type(h5part_file_t), intent(inout) :: file
+    type(run_record_t), intent(in) :: record
+    type(error_t), allocatable, intent(out) :: error
+    integer :: status, k
+
+    call write_string_attribute(file%run_id, 'status', record%status, status)
+    if (status == 0) call write_integer_attribute(file%run_id, 'steps', record%steps, status)
+    if (status == 0) call write_real_attribute(file%run_id, 'time', [record%time], status)
+    if (status == 0) call write_integer_attribute(file%run_id, 'frames', file%frames, status)
+    if (status == 0) call write_integer_attribute(file%run_id, 'threads', record%threads, status)
+    do k = 1, size(wall_names)
+      if (status == 0) call write_real_attribute(file%run_id, trim(wall_names(k)), [record%wall(k)], status)
+    end do
+    if (status == 0) call h5fflush_f(file%file_id, H5F_SCOPE_GLOBAL_F, status)
+    if (status /= 0) call fatal_error(error, status_io_error, "cannot write the run record to '" // &
+      file%path // "'")
+  end subroutine h5part_write_run
+
+  subroutine h5part_close(file)
+    type(h5part_file_t), intent(inout) :: file
+    integer :: status
+
+    if (.not. file%is_open) return
+    call h5gclose_f(file%run_id, status)
+    call h5fclose_f(file%file_id, status)
+    file%is_open = .false.
+  end subroutine h5part_close
+
+  ! ---- attributes; an existing attribute of the same name is replaced
+
+  subroutine replace_attribute(object_id, name, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name
+    integer, intent(out) :: status
+    logical :: exists
+
+    call h5aexists_f(object_id, name, exists, status)
+    if (status == 0 .and. exists) call h5adelete_f(object_id, name, status)
+  end subroutine replace_attribute
+
+  subroutine write_string_attribute(object_id, name, text, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name, text
+    integer, intent(out) :: status
+    integer(hid_t) :: type_id, space_id, attr_id
+    integer(hsize_t) :: dims(1)
+    character(len=max(len(text), 1)) :: buffer
+
+    buffer = text
+    dims(1) = 1
+    call replace_attribute(object_id, name, status)
+    if (status /= 0) return
+    call h5tcopy_f(H5T_FORTRAN_S1, type_id, status)
+    if (status == 0) call h5tset_size_f(type_id, int(len(buffer), size_t), status)
+    if (status == 0) call h5tset_strpad_f(type_id, H5T_STR_NULLPAD_F, status)
+    if (status == 0) call h5screate_f(H5S_SCALAR_F, space_id, status)
+    if (status == 0) call h5acreate_f(object_id, name, type_id, space_id, attr_id, status)
+    if (status == 0) call h5awrite_f(attr_id, type_id, buffer, dims, status)
+    if (status == 0) call h5aclose_f(attr_id, status)
+    if (status == 0) call h5sclose_f(space_id, status)
+    if (status == 0) call h5tclose_f(type_id, status)
+  end subroutine write_string_attribute
+
+  subroutine write_real_attribute(object_id, name, values, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name
+    real(dp), intent(in) :: values(:)
+    integer, intent(out) :: status
+    integer(hid_t) :: space_id, attr_id
+    integer(hsize_t) :: dims(1)
+
+    dims(1) = size(values)
+    call replace_attribute(object_id, name, status)
+    if (status /= 0) return
+    if (size(values) == 1) then
+      call h5screate_f(H5S_SCALAR_F, space_id, status)
+    else
+      call h5screate_simple_f(1, dims, space_id, status)
+    end if
+    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_DOUBLE, space_id, attr_id, status)
+    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_DOUBLE, values, dims, status)
+    if (status == 0) call h5aclose_f(attr_id, status)
+    if (status == 0) call h5sclose_f(space_id, status)
+  end subroutine write_real_attribute
+
+  subroutine write_integer_attribute(object_id, name, value, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: value
+    integer, intent(out) :: status
+    integer(hid_t) :: space_id, attr_id
+    integer(hsize_t) :: dims(1)
+
+    dims(1) = 1
+    call replace_attribute(object_id, name, status)
+    if (status /= 0) return
+    call h5screate_f(H5S_SCALAR_F, space_id, status)
+    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_INTEGER, space_id, attr_id, status)
+    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_INTEGER, value, dims, status)
+    if (status == 0) call h5aclose_f(attr_id, status)
+    if (status == 0) call h5sclose_f(space_id, status)
+  end subroutine write_integer_attribute
+
+end module h5part_writer

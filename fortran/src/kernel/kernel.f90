@@ -1,0 +1,132 @@
+!> Smoothing kernels W(r, h) and their radial derivatives dW/dr.
+!>
+!> - Cubic B-spline (Monaghan & Lattanzio 1985; thesis Eq. 7), support 2h, normalisation
+!>   1/h, 15/(7 pi h^2), 3/(2 pi h^3) in 1, 2, 3 D.
+!> - Quintic spline (Morris 1996), support 3h, normalisation 1/(120 h), 7/(478 pi h^2),
+!>   3/(359 pi h^3). Its derivative is differentiated term by term here; the Liu & Liu (2003)
+!>   code's quintic gradient is wrong for q <= 1.
+!> - Wendland C2 (Wendland 1995; Dehnen & Aly 2012 scaling to support 2h):
+!>   1D: 5/(8h) (1 - q/2)^3 (1.5 q + 1); 2D/3D: sigma (1 - q/2)^4 (2 q + 1) with
+!>   sigma = 7/(4 pi h^2), 21/(16 pi h^3).
+module kernel
+  use kinds, only: dp
+  implicit none
+  private
+  public :: kernel_support, kernel_w, kernel_w_dwdr
+  public :: kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+
+  integer, parameter :: kernel_cubic_spline = 1, kernel_quintic_spline = 2, kernel_wendland_c2 = 3
+
+  real(dp), parameter :: pi = 3.14159265358979323846_dp
+
+contains
+
+  !> Support radius in units of h (kappa: W = 0 for r >= kappa h).
+  pure real(dp) function kernel_support(kernel_id) result(kappa)
+    integer, intent(in) :: kernel_id
+
+    select case (kernel_id)
+    case (kernel_quintic_spline)
+      kappa = 3.0_dp
+    case default
+      kappa = 2.0_dp
+    end select
+  end function kernel_support
+
+  !> Kernel value only.
+  pure real(dp) function kernel_w(kernel_id, dim, r, h) result(w)
+    integer, intent(in) :: kernel_id, dim
+    real(dp), intent(in) :: r, h
+    real(dp) :: dwdr
+
+    call kernel_w_dwdr(kernel_id, dim, r, h, w, dwdr)
+  end function kernel_w
+
+  !> Kernel value and dW/dr at distance r >= 0.
+  pure subroutine kernel_w_dwdr(kernel_id, dim, r, h, w, dwdr)
+    integer, intent(in) :: kernel_id, dim
+    real(dp), intent(in) :: r, h
+    real(dp), intent(out) :: w, dwdr
+
+    select case (kernel_id)
+    case (kernel_quintic_spline)
+      call quintic_spline(dim, r / h, h, w, dwdr)
+    case (kernel_wendland_c2)
+      call wendland_c2(dim, r / h, h, w, dwdr)
+    case default
+      call cubic_spline(dim, r / h, h, w, dwdr)
+    end select
+  end subroutine kernel_w_dwdr
+
+  pure subroutine cubic_spline(dim, q, h, w, dwdr)
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: q, h
+    real(dp), intent(out) :: w, dwdr
+    real(dp) :: sigma
+
+    select case (dim)
+    case (1)
+      sigma = 1.0_dp / h
+    case (2)
+      sigma = 15.0_dp / (7.0_dp * pi * h * h)
+    case default
+      sigma = 3.0_dp / (2.0_dp * pi * h * h * h)
+    end select
+    if (q < 1.0_dp) then
+      w = sigma * (2.0_dp / 3.0_dp - q * q + 0.5_dp * q * q * q)
+      dwdr = sigma / h * (-2.0_dp * q + 1.5_dp * q * q)
+    else if (q < 2.0_dp) then
+      w = sigma * (2.0_dp - q)**3 / 6.0_dp
+      dwdr = -sigma / h * 0.5_dp * (2.0_dp - q)**2
+    else
+      w = 0.0_dp
+      dwdr = 0.0_dp
+    end if
+  end subroutine cubic_spline
+
+  pure subroutine quintic_spline(dim, q, h, w, dwdr)
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: q, h
+    real(dp), intent(out) :: w, dwdr
+    real(dp) :: sigma, t1, t2, t3
+
+    select case (dim)
+    case (1)
+      sigma = 1.0_dp / (120.0_dp * h)
+    case (2)
+      sigma = 7.0_dp / (478.0_dp * pi * h * h)
+    case default
+      sigma = 3.0_dp / (359.0_dp * pi * h * h * h)
+    end select
+    t1 = max(3.0_dp - q, 0.0_dp)
+    t2 = max(2.0_dp - q, 0.0_dp)
+    t3 = max(1.0_dp - q, 0.0_dp)
+    ! W = sigma [ (3-q)^5 - 6 (2-q)^5 + 15 (1-q)^5 ], each term present inside its own range.
+    w = sigma * (t1**5 - 6.0_dp * t2**5 + 15.0_dp * t3**5)
+    dwdr = sigma / h * (-5.0_dp * t1**4 + 30.0_dp * t2**4 - 75.0_dp * t3**4)
+  end subroutine quintic_spline
+
+  pure subroutine wendland_c2(dim, q, h, w, dwdr)
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: q, h
+    real(dp), intent(out) :: w, dwdr
+    real(dp) :: sigma, s
+
+    s = max(1.0_dp - 0.5_dp * q, 0.0_dp)
+    select case (dim)
+    case (1)
+      sigma = 5.0_dp / (8.0_dp * h)
+      w = sigma * s**3 * (1.5_dp * q + 1.0_dp)
+      dwdr = -3.0_dp * sigma / h * q * s * s
+    case (2)
+      sigma = 7.0_dp / (4.0_dp * pi * h * h)
+      w = sigma * s**4 * (2.0_dp * q + 1.0_dp)
+      dwdr = -5.0_dp * sigma / h * q * s**3
+    case default
+      sigma = 21.0_dp / (16.0_dp * pi * h * h * h)
+      w = sigma * s**4 * (2.0_dp * q + 1.0_dp)
+      dwdr = -5.0_dp * sigma / h * q * s**3
+    end select
+  end subroutine wendland_c2
+
+end module kernel

@@ -1,0 +1,103 @@
+!> All-pairs neighbour search, O(N^2): the reference every fast search is tested against.
+!> A pair (i, j) is kept when r_ij < kappa h_ij with h_ij = (h_i + h_j)/2.
+module direct_search
+  use kinds, only: dp
+  use pair_list, only: pair_list_t
+  use kernel, only: kernel_support, kernel_w_dwdr
+  implicit none
+  private
+  public :: find_pairs_direct, fill_kernel_values
+
+contains
+
+  subroutine find_pairs_direct(x, h, kernel_id, pairs)
+    real(dp), intent(in) :: x(:, :), h(:)
+    integer, intent(in) :: kernel_id
+    type(pair_list_t), intent(inout) :: pairs
+    integer :: n, dim, i, j, k, count
+    real(dp) :: kappa, r2, reach
+    integer, allocatable :: counts(:)
+
+    dim = size(x, 1)
+    n = size(x, 2)
+    kappa = kernel_support(kernel_id)
+    allocate (counts(n))
+
+    ! Pass 1 counts each row, pass 2 fills it: rows are then independent and in j order.
+    !$omp parallel do default(none) shared(x, h, n, dim, kappa, counts) private(i, j, r2, reach, count) &
+    !$omp schedule(dynamic, 64)
+    do i = 1, n
+      count = 0
+      do j = 1, n
+        if (j == i) cycle
+        reach = kappa * 0.5_dp * (h(i) + h(j))
+        r2 = sum((x(1:dim, i) - x(1:dim, j))**2)
+        if (r2 < reach * reach) count = count + 1
+      end do
+      counts(i) = count
+    end do
+    !$omp end parallel do
+
+    pairs%n = n
+    if (allocated(pairs%start)) deallocate (pairs%start)
+    allocate (pairs%start(n + 1))
+    pairs%start(1) = 1
+    do i = 1, n
+      pairs%start(i + 1) = pairs%start(i) + counts(i)
+    end do
+    pairs%n_entries = pairs%start(n + 1) - 1
+    if (allocated(pairs%neighbour)) then
+      if (size(pairs%neighbour) < pairs%n_entries) deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
+    end if
+    if (.not. allocated(pairs%neighbour)) &
+      allocate (pairs%neighbour(pairs%n_entries), pairs%w(pairs%n_entries), pairs%dwdx(dim, pairs%n_entries))
+
+    !$omp parallel do default(none) shared(x, h, n, dim, kappa, pairs) private(i, j, k, r2, reach) &
+    !$omp schedule(dynamic, 64)
+    do i = 1, n
+      k = pairs%start(i)
+      do j = 1, n
+        if (j == i) cycle
+        reach = kappa * 0.5_dp * (h(i) + h(j))
+        r2 = sum((x(1:dim, i) - x(1:dim, j))**2)
+        if (r2 < reach * reach) then
+          pairs%neighbour(k) = j
+          k = k + 1
+        end if
+      end do
+    end do
+    !$omp end parallel do
+
+    call fill_kernel_values(x, h, kernel_id, pairs)
+  end subroutine find_pairs_direct
+
+  !> W_ij and grad_i W_ij = dW/dr (x_i - x_j)/r for every entry, with h_ij = (h_i + h_j)/2.
+  subroutine fill_kernel_values(x, h, kernel_id, pairs)
+    real(dp), intent(in) :: x(:, :), h(:)
+    integer, intent(in) :: kernel_id
+    type(pair_list_t), intent(inout) :: pairs
+    integer :: i, j, k, dim
+    real(dp) :: dx(3), r, w, dwdr
+
+    dim = size(x, 1)
+    dx = 0.0_dp
+    !$omp parallel do default(none) shared(x, h, kernel_id, pairs, dim) private(i, j, k, dx, r, w, dwdr) &
+    !$omp schedule(static)
+    do i = 1, pairs%n
+      do k = pairs%start(i), pairs%start(i + 1) - 1
+        j = pairs%neighbour(k)
+        dx(1:dim) = x(1:dim, i) - x(1:dim, j)
+        r = sqrt(sum(dx(1:dim)**2))
+        call kernel_w_dwdr(kernel_id, dim, r, 0.5_dp * (h(i) + h(j)), w, dwdr)
+        pairs%w(k) = w
+        if (r > 0.0_dp) then
+          pairs%dwdx(1:dim, k) = dwdr * dx(1:dim) / r
+        else
+          pairs%dwdx(1:dim, k) = 0.0_dp   ! coincident particles exert no kernel force
+        end if
+      end do
+    end do
+    !$omp end parallel do
+  end subroutine fill_kernel_values
+
+end module direct_search

@@ -1,0 +1,396 @@
+!> A simulation: set up from a case file, advanced step by step, written as it goes.
+!> Both the `sphsim` executable and the Python API drive this one object, so the two paths
+!> give identical particle data. No module-level state: every simulation is self-contained.
+module simulation
+  use kinds, only: dp, i8
+  use errors, only: error_t, fatal_error, status_run_failure, status_case_error
+  use strings, only: to_text
+  use case_type, only: case_t, density_summation, density_continuity
+  use case_reader, only: read_case
+  use particles, only: particles_t
+  use particle_setup, only: create_particles
+  use pair_list, only: pair_list_t
+  use neighbour_search, only: find_pairs
+  use density, only: summation_density, continuity_rate
+  use material_models, only: update_material_state
+  use forces, only: momentum_and_energy, xsph_velocity
+  use leapfrog, only: start_leapfrog, predict, kick, drift
+  use time_step, only: cfl_time_step, find_non_finite
+  use h5part_writer, only: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, &
+    h5part_close, run_record_t
+  !$ use omp_lib, only: omp_get_max_threads
+  implicit none
+  private
+  public :: simulation_t, simulation_init, simulation_advance, simulation_finish, simulation_field
+  public :: simulation_synchronise, simulation_is_finished, field_names
+
+  integer, parameter :: phase_search = 1, phase_density = 2, phase_forces = 3, phase_update = 4, &
+    phase_output = 5, phase_total = 6
+
+  type :: simulation_t
+    type(case_t) :: case
+    type(particles_t) :: p
+    type(pair_list_t) :: pairs
+    type(h5part_file_t) :: output
+    logical :: has_output = .false.
+    real(dp) :: time = 0.0_dp
+    real(dp) :: dt = 0.0_dp            !< last step taken
+    real(dp) :: dt_previous = 0.0_dp   !< step before the current one (leapfrog predictor)
+    real(dp) :: dt_floor = 0.0_dp      !< below this the time step has collapsed
+    real(dp) :: next_output_time = 0.0_dp
+    integer :: step = 0
+    integer :: last_frame_step = -1
+    logical :: synchronised = .false.  !< rates evaluated at the current time
+    logical :: failed = .false.
+    character(len=:), allocatable :: failure
+    real(dp) :: wall(6) = 0.0_dp
+    integer(i8) :: clock_start = 0
+  end type simulation_t
+
+contains
+
+  !> Read and check the case, create the particles, open the results file and write frame 0.
+  subroutine simulation_init(sim, case_path, out_path, error)
+    type(simulation_t), intent(out) :: sim
+    character(len=*), intent(in) :: case_path, out_path
+    type(error_t), allocatable, intent(out) :: error
+
+    sim%clock_start = clock()
+    call read_case(case_path, sim%case, error)
+    if (allocated(error)) return
+    call create_particles(sim%case, sim%p, error)
+    if (allocated(error)) return
+    call start_leapfrog(sim%p)
+    sim%failure = ''
+    if (len_trim(out_path) > 0) then
+      call h5part_create(sim%output, trim(out_path), sim%case, error)
+      if (allocated(error)) return
+      sim%has_output = .true.
+    end if
+    call simulation_synchronise(sim, error)
+    if (allocated(error)) then
+      call record_failure(sim, error)
+      return
+    end if
+    if (sim%case%run%dt > 0.0_dp) then
+      sim%dt_floor = 1.0e-6_dp * sim%case%run%dt
+    else
+      sim%dt_floor = 1.0e-6_dp * cfl_time_step(sim%p, sim%case%run%cfl)
+    end if
+    if (sim%case%run%dt_min > 0.0_dp) sim%dt_floor = sim%case%run%dt_min
+    call write_frame(sim, error)
+  end subroutine simulation_init
+
+  !> Evaluate all rates at the current time (idempotent until the next step moves particles).
+  subroutine simulation_synchronise(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    integer(i8) :: t0
+    logical :: continuity
+    character(len=:), allocatable :: report
+
+    if (sim%synchronised) return
+    continuity = sim%case%sph%density == density_continuity
+    t0 = clock()
+    call predict(sim%p, sim%dt_previous, continuity)
+    call add_time(sim, phase_update, t0)
+    call find_pairs(sim%case%sph%search, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%pairs)
+    call add_time(sim, phase_search, t0)
+    select case (sim%case%sph%density)
+    case (density_summation)
+      call summation_density(sim%pairs, sim%p%mass, sim%p%h, sim%case%sph%kernel, sim%p%dim, sim%p%rho)
+    case (density_continuity)
+      call continuity_rate(sim%pairs, sim%p%mass, sim%p%v, sim%p%drho)
+    end select
+    call add_time(sim, phase_density, t0)
+    call update_material_state(sim%case%materials, sim%p)
+    call momentum_and_energy(sim%pairs, sim%case%sph, sim%p)
+    call add_time(sim, phase_forces, t0)
+    report = find_non_finite(sim%p)
+    if (len(report) > 0) then
+      call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
+        to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
+      return
+    end if
+    sim%synchronised = .true.
+  end subroutine simulation_synchronise
+
+  !> One leapfrog step: rates at t_n, time step, kick, drift; then a frame if one is due.
+  subroutine take_step(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: dt, remaining
+    integer(i8) :: t0
+    logical :: continuity
+
+    call simulation_synchronise(sim, error)
+    if (allocated(error)) return
+    if (sim%case%run%dt > 0.0_dp) then
+      dt = sim%case%run%dt
+    else
+      dt = cfl_time_step(sim%p, sim%case%run%cfl)
+      if (dt >= huge(1.0_dp)) then
+        call fatal_error(error, status_run_failure, 'the CFL time step is unbounded at step ' // &
+          to_text(sim%step) // ': no particle has a sound speed, velocity or acceleration; set &run dt')
+        return
+      end if
+    end if
+    ! Land exactly on t_end rather than overshooting it.
+    if (sim%case%run%t_end > 0.0_dp) then
+      remaining = sim%case%run%t_end - sim%time
+      if (remaining < dt * (1.0_dp + 1.0e-9_dp)) dt = remaining
+    end if
+    if (dt < sim%dt_floor) then
+      call fatal_error(error, status_run_failure, 'time step collapsed at step ' // to_text(sim%step) // &
+        ', time ' // to_text(sim%time) // ': dt = ' // to_text(dt) // ' is below dt_min = ' // &
+        to_text(sim%dt_floor))
+      return
+    end if
+
+    t0 = clock()
+    continuity = sim%case%sph%density == density_continuity
+    call kick(sim%p, sim%dt_previous, dt, continuity)
+    if (sim%case%sph%xsph_epsilon > 0.0_dp) then
+      call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
+      call drift(sim%p, dt, .true.)
+    else
+      call drift(sim%p, dt, .false.)
+    end if
+    call add_time(sim, phase_update, t0)
+    sim%dt = dt
+    sim%dt_previous = dt
+    sim%time = sim%time + dt
+    sim%step = sim%step + 1
+    sim%synchronised = .false.
+
+    if (simulation_is_finished(sim) .or. output_due(sim)) then
+      call simulation_synchronise(sim, error)
+      if (allocated(error)) return
+      call write_frame(sim, error)
+    end if
+  end subroutine take_step
+
+  logical function output_due(sim)
+    type(simulation_t), intent(in) :: sim
+    output_due = sim%case%run%output_interval > 0.0_dp .and. &
+      sim%time >= sim%next_output_time - 1.0e-9_dp * sim%dt
+  end function output_due
+
+  logical function simulation_is_finished(sim) result(finished)
+    type(simulation_t), intent(in) :: sim
+
+    finished = .false.
+    if (sim%case%run%n_steps > 0) finished = sim%step >= sim%case%run%n_steps
+    if (sim%case%run%t_end > 0.0_dp) finished = finished .or. sim%time >= sim%case%run%t_end * (1.0_dp - 1.0e-12_dp)
+  end function simulation_is_finished
+
+  !> Advance `n_steps` steps, or (n_steps <= 0) until t_target; never past the case's end.
+  subroutine simulation_advance(sim, n_steps, t_target, error)
+    type(simulation_t), intent(inout) :: sim
+    integer, intent(in) :: n_steps
+    real(dp), intent(in) :: t_target
+    type(error_t), allocatable, intent(out) :: error
+    integer :: taken
+
+    if (sim%failed) then
+      call fatal_error(error, status_run_failure, 'the run has already failed: ' // sim%failure)
+      return
+    end if
+    taken = 0
+    do
+      if (simulation_is_finished(sim)) exit
+      if (n_steps > 0) then
+        if (taken >= n_steps) exit
+      else
+        if (sim%time >= t_target) exit
+      end if
+      call take_step(sim, error)
+      if (allocated(error)) then
+        call record_failure(sim, error)
+        return
+      end if
+      taken = taken + 1
+    end do
+  end subroutine simulation_advance
+
+  !> Write the final frame (if the run did not fail) and the run record, then close the file.
+  subroutine simulation_finish(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+
+    if (.not. sim%failed .and. sim%last_frame_step /= sim%step) then
+      call simulation_synchronise(sim, error)
+      if (allocated(error)) then
+        call record_failure(sim, error)
+      else
+        call write_frame(sim, error)
+      end if
+    end if
+    if (sim%has_output) then
+      if (.not. allocated(error)) then
+        call write_run_record(sim, error)
+      else
+        block
+          type(error_t), allocatable :: ignored
+          call write_run_record(sim, ignored)
+        end block
+      end if
+      call h5part_close(sim%output)
+      sim%has_output = .false.
+    end if
+  end subroutine simulation_finish
+
+  subroutine record_failure(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), intent(in) :: error
+
+    if (error%status /= status_run_failure) return
+    sim%failed = .true.
+    sim%failure = error%message
+  end subroutine record_failure
+
+  subroutine write_frame(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    character(len=8), allocatable :: real_names(:)
+    character(len=8), parameter :: int_names(3) = [character(len=8) :: 'id', 'type', 'material']
+    real(dp), allocatable :: real_fields(:, :)
+    integer, allocatable :: int_fields(:, :)
+    integer :: k
+    integer(i8) :: t0
+
+    t0 = clock()
+    sim%last_frame_step = sim%step
+    if (sim%case%run%output_interval > 0.0_dp) then
+      do while (sim%next_output_time <= sim%time + 1.0e-9_dp * max(sim%dt, tiny(1.0_dp)))
+        sim%next_output_time = sim%next_output_time + sim%case%run%output_interval
+      end do
+    end if
+    if (.not. sim%has_output) return
+    real_names = field_names(sim%p%dim)
+    allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, 3))
+    do k = 1, size(real_names)
+      call simulation_field(sim, trim(real_names(k)), real_fields(:, k), error)
+      if (allocated(error)) return
+    end do
+    int_fields(:, 1) = sim%p%id
+    int_fields(:, 2) = sim%p%ptype
+    int_fields(:, 3) = sim%case%materials(sim%p%material)%id
+    call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error)
+    if (allocated(error)) return
+    call write_run_record(sim, error)
+    call add_time(sim, phase_output, t0)
+  end subroutine write_frame
+
+  subroutine write_run_record(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    type(run_record_t) :: record
+
+    if (.not. sim%has_output) return
+    if (sim%failed) then
+      record%status = 'failed: ' // sim%failure
+    else if (simulation_is_finished(sim) .and. sim%last_frame_step == sim%step) then
+      record%status = 'completed'
+    else
+      record%status = 'running'
+    end if
+    record%steps = sim%step
+    record%time = sim%time
+    record%threads = 1
+    !$ record%threads = omp_get_max_threads()
+    sim%wall(phase_total) = seconds_since(sim%clock_start)
+    record%wall = sim%wall
+    call h5part_write_run(sim%output, record, error)
+  end subroutine write_run_record
+
+  !> Names of the real per-particle fields written to each frame.
+  function field_names(dim) result(names)
+    integer, intent(in) :: dim
+    character(len=8), allocatable :: names(:)
+    character(len=8), parameter :: position(3) = [character(len=8) :: 'x', 'y', 'z']
+    character(len=8), parameter :: velocity(3) = [character(len=8) :: 'vx', 'vy', 'vz']
+
+    names = [position(1:dim), velocity(1:dim), [character(len=8) :: 'rho', 'p', 'e', 'h', 'mass', 'c']]
+  end function field_names
+
+  !> One field of the synchronised state, in particle-id order, as reals.
+  subroutine simulation_field(sim, name, values, error)
+    type(simulation_t), intent(in) :: sim
+    character(len=*), intent(in) :: name
+    real(dp), intent(out) :: values(:)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: component
+
+    if (size(values) /= sim%p%n) then
+      call fatal_error(error, status_case_error, 'field ' // name // ': buffer holds ' // &
+        to_text(size(values)) // ' values for ' // to_text(sim%p%n) // ' particles')
+      return
+    end if
+    component = 0
+    select case (name)
+    case ('x', 'vx')
+      component = 1
+    case ('y', 'vy')
+      component = 2
+    case ('z', 'vz')
+      component = 3
+    end select
+    if (component > sim%p%dim) then
+      call fatal_error(error, status_case_error, "field '" // name // "' does not exist in " // &
+        to_text(sim%p%dim) // 'D')
+      return
+    end if
+    select case (name)
+    case ('x', 'y', 'z')
+      values = sim%p%x(component, :)
+    case ('vx', 'vy', 'vz')
+      values = sim%p%v(component, :)
+    case ('rho')
+      values = sim%p%rho
+    case ('p')
+      values = sim%p%p
+    case ('e')
+      values = sim%p%e
+    case ('h')
+      values = sim%p%h
+    case ('mass')
+      values = sim%p%mass
+    case ('c')
+      values = sim%p%c
+    case ('id')
+      values = real(sim%p%id, dp)
+    case ('type')
+      values = real(sim%p%ptype, dp)
+    case ('material')
+      values = real(sim%case%materials(sim%p%material)%id, dp)
+    case default
+      call fatal_error(error, status_case_error, "unknown field '" // name // "'; fields: x y z vx vy vz " // &
+        "rho p e h mass c id type material")
+    end select
+  end subroutine simulation_field
+
+  integer(i8) function clock()
+    call system_clock(clock)
+  end function clock
+
+  real(dp) function seconds_since(start)
+    integer(i8), intent(in) :: start
+    integer(i8) :: now, rate
+    call system_clock(now, rate)
+    seconds_since = real(now - start, dp) / real(rate, dp)
+  end function seconds_since
+
+  !> Charge the time since t0 to a phase and restart t0.
+  subroutine add_time(sim, phase, t0)
+    type(simulation_t), intent(inout) :: sim
+    integer, intent(in) :: phase
+    integer(i8), intent(inout) :: t0
+    integer(i8) :: now, rate
+
+    call system_clock(now, rate)
+    sim%wall(phase) = sim%wall(phase) + real(now - t0, dp) / real(rate, dp)
+    t0 = now
+  end subroutine add_time
+
+end module simulation

@@ -1,0 +1,48 @@
+!> The particle state: structure-of-arrays fields allocated from the case, never fixed-size.
+!> Vectors are stored (dim, n) so one particle's components are adjacent in the pair loops.
+module particles
+  use kinds, only: dp
+  implicit none
+  private
+  public :: particles_t, allocate_particles
+  public :: type_real, type_virtual
+
+  integer, parameter :: type_real = 1      !< an ordinary particle
+  integer, parameter :: type_virtual = 2   !< a wall (virtual) particle, for the boundary issues
+
+  type :: particles_t
+    integer :: n = 0
+    integer :: dim = 1
+    ! Synchronised state at the current time.
+    real(dp), allocatable :: x(:, :), v(:, :)
+    real(dp), allocatable :: mass(:), rho(:), p(:), e(:), h(:), c(:)
+    ! Leapfrog state: half-step values and the rates of the last evaluation.
+    real(dp), allocatable :: v_half(:, :), e_half(:), rho_half(:)
+    real(dp), allocatable :: a(:, :), de(:), drho(:), x_dot(:, :)
+    integer, allocatable :: id(:), ptype(:), material(:)
+    ! Solids and granular models (later issues): deviatoric stress (xx, yy, zz, xy, yz, zx) and
+    ! per-model history variables; zero-sized unless a model needs them.
+    real(dp), allocatable :: stress(:, :), history(:, :)
+  end type particles_t
+
+contains
+
+  subroutine allocate_particles(p, n, dim, n_stress, n_history)
+    type(particles_t), intent(out) :: p
+    integer, intent(in) :: n, dim, n_stress, n_history
+
+    p%n = n
+    p%dim = dim
+    allocate (p%x(dim, n), p%v(dim, n), p%v_half(dim, n), p%a(dim, n), p%x_dot(dim, n))
+    allocate (p%mass(n), p%rho(n), p%p(n), p%e(n), p%h(n), p%c(n))
+    allocate (p%e_half(n), p%rho_half(n), p%de(n), p%drho(n))
+    allocate (p%id(n), p%ptype(n), p%material(n))
+    allocate (p%stress(n_stress, n), p%history(n_history, n))
+    p%x = 0.0_dp; p%v = 0.0_dp; p%v_half = 0.0_dp; p%a = 0.0_dp; p%x_dot = 0.0_dp
+    p%mass = 0.0_dp; p%rho = 0.0_dp; p%p = 0.0_dp; p%e = 0.0_dp; p%h = 0.0_dp; p%c = 0.0_dp
+    p%e_half = 0.0_dp; p%rho_half = 0.0_dp; p%de = 0.0_dp; p%drho = 0.0_dp
+    p%id = 0; p%ptype = type_real; p%material = 1
+    p%stress = 0.0_dp; p%history = 0.0_dp
+  end subroutine allocate_particles
+
+end module particles

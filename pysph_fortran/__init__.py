@@ -1,0 +1,34 @@
+"""pysph_fortran: a Fortran SPH solver with a Python interface.
+
+Quick start::
+
+    import pysph_fortran as sph
+
+    case = sph.Case.from_file("cases/sod.nml")
+    results = sph.run(case, out="sod.h5", progress=True)
+    print(results.summary())
+
+The compiled extension (``pysph_fortran._core``) is imported only when a
+simulation is created or a case is checked, so :class:`Case`,
+:class:`Results` and the plotting helpers work without it.
+"""
+
+__version__ = "0.1.0"
+
+from .errors import CaseError, PysphError, ResultsIOError, SimulationError
+from .case import Case, describe_parameters
+from .results import Results
+from .simulation import Simulation, run
+
+__all__ = [
+    "Case",
+    "CaseError",
+    "PysphError",
+    "Results",
+    "ResultsIOError",
+    "Simulation",
+    "SimulationError",
+    "describe_parameters",
+    "run",
+    "__version__",
+]

@@ -1,0 +1,182 @@
+"""The ``pysph-fortran`` command line.
+
+Subcommands: ``run`` a case, ``info`` and ``plot`` a results file,
+``describe`` the case parameters.  Exit status: 0 success, 1 other failure
+(e.g. the compiled extension is missing), 2 bad case or usage, 3 the
+simulation failed, 4 a file could not be read or written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import CaseError, PysphError, ResultsIOError, SimulationError
+
+__all__ = ["main", "build_parser"]
+
+PROG = "pysph-fortran"
+
+_EXIT_CODES = ((CaseError, 2), (SimulationError, 3), (ResultsIOError, 4), (PysphError, 1))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser (one sub-parser per subcommand)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Run and inspect simulations of the pysph-fortran SPH solver.",
+        epilog="Exit status: 0 success, 1 other error, 2 invalid case or usage, "
+        "3 the simulation failed, 4 file I/O error.  "
+        f"Run '{PROG} COMMAND --help' for the options of a command.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    run = commands.add_parser(
+        "run",
+        help="run a case to its end",
+        description="Run a case file to its end time or step limit and write the "
+        "results (HDF5).  A progress bar is shown on stderr unless --quiet.  "
+        "If the run fails, the results file still records the frames written "
+        "so far and the failure.",
+    )
+    run.add_argument("case", metavar="CASE", help="case file (Fortran namelist)")
+    run.add_argument(
+        "-o", "--output", metavar="OUT.h5", type=Path,
+        help="results file to write (default: CASE's name with suffix .h5, "
+        "in the current directory)",
+    )
+    run.add_argument(
+        "--plot", metavar="PNG", type=Path,
+        help="also plot the final frame to this image; shock-tube cases get "
+        "the exact Riemann solution overlaid",
+    )
+    run.add_argument("-q", "--quiet", action="store_true", help="do not show the progress bar")
+
+    info = commands.add_parser(
+        "info", help="summarise a results file",
+        description="Print the case name, run status, frames, time span, "
+        "particle count and wall-clock times of a results file.",
+    )
+    info.add_argument("results", metavar="RESULTS.h5", type=Path, help="results file")
+
+    plot = commands.add_parser(
+        "plot", help="plot one frame of a results file",
+        description="Plot one frame: 1-D cases as density, velocity, pressure and "
+        "internal energy against x; 2-D/3-D cases as particle positions "
+        "coloured by a field.",
+    )
+    plot.add_argument("results", metavar="RESULTS.h5", type=Path, help="results file")
+    plot.add_argument(
+        "-o", "--output", metavar="PNG", type=Path,
+        help="image to write; the suffix selects the format "
+        "(default: RESULTS with suffix .png)",
+    )
+    plot.add_argument(
+        "--frame", metavar="K", type=int, default=-1,
+        help="frame index, negative counts from the end (default: -1, the last frame)",
+    )
+    plot.add_argument(
+        "--field", metavar="NAME", default="rho",
+        help="colour field for 2-D/3-D plots, e.g. rho, p, e, vx, speed (default: rho)",
+    )
+    plot.add_argument(
+        "--no-exact", action="store_true",
+        help="do not overlay the exact Riemann solution on shock-tube cases",
+    )
+
+    describe = commands.add_parser(
+        "describe", help="list the case parameters",
+        description="Print every case-file parameter with its type, default and meaning.",
+    )
+    describe.add_argument(
+        "--markdown", action="store_true", help="print a Markdown table instead of plain text"
+    )
+    return parser
+
+
+def _plot(results_path: Path, image: Path, frame: int, field: str, exact: bool) -> None:
+    """Plot a results file, overlaying the Riemann solution when it applies."""
+    from .plot import plot_results, shock_tube_exact
+    from .results import Results
+
+    with Results(results_path) as results:
+        solution = shock_tube_exact(results.case) if exact and results.dimension == 1 else None
+        try:
+            plot_results(results, image, frame=frame, field=field, exact=solution)
+        except ImportError as exc:
+            if solution is None:
+                raise
+            print(f"{PROG}: warning: no exact solution ({exc})", file=sys.stderr)
+            plot_results(results, image, frame=frame, field=field)
+    print(f"plot written to {image}")
+
+
+def _cmd_run(args) -> int:
+    from .simulation import run
+
+    out = args.output or Path(Path(args.case).stem + ".h5")
+    try:
+        with run(args.case, out=out, progress=not args.quiet) as results:
+            print(f"results written to {out} ({len(results)} frames, "
+                  f"t = {results.times[-1]:.6g}, status: {results.status})")
+    except SimulationError:
+        if out.exists():
+            print(f"{PROG}: partial results written to {out}", file=sys.stderr)
+        raise
+    if args.plot:
+        _plot(out, args.plot, frame=-1, field="rho", exact=True)
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from .results import Results
+
+    with Results(args.results) as results:
+        print(results.summary())
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    image = args.output or args.results.with_suffix(".png")
+    _plot(args.results, image, frame=args.frame, field=args.field, exact=not args.no_exact)
+    return 0
+
+
+def _cmd_describe(args) -> int:
+    from .case import describe_parameters
+
+    sys.stdout.write(describe_parameters("markdown" if args.markdown else "text"))
+    return 0
+
+
+_COMMANDS = {"run": _cmd_run, "info": _cmd_info, "plot": _cmd_plot, "describe": _cmd_describe}
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``pysph-fortran`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _COMMANDS[args.command](args)
+    except PysphError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return next(code for kind, code in _EXIT_CODES if isinstance(exc, kind))
+    except (KeyError, IndexError) as exc:  # e.g. unknown --field or --frame
+        message = exc.args[0] if exc.args else exc
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the image or results directory does not exist
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 4
+    except ImportError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"\n{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
