@@ -13,7 +13,7 @@ module api_backend
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
-  public :: backend_describe, backend_kernel
+  public :: backend_describe, backend_kernel, backend_threads
 
   integer, parameter :: message_length = 2048
 
@@ -161,6 +161,13 @@ contains
     end if
     call kernel_w_dwdr(kernel_id, dim, r, h, w, dwdr)
   end subroutine backend_kernel
+
+  subroutine backend_threads(threads)
+    !$ use omp_lib, only: omp_get_max_threads
+    integer, intent(out) :: threads
+    threads = 1
+    !$ threads = omp_get_max_threads()
+  end subroutine backend_threads
 
   logical function checked(handle, status, message)
     integer, intent(in) :: handle

@@ -5,11 +5,11 @@
 module pysph_api
   use kinds, only: dp
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
-    backend_info, backend_get_field, backend_describe, backend_kernel
+    backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
-  public :: api_describe, api_kernel
+  public :: api_describe, api_kernel, api_kernel_values, api_threads
 
 contains
 
@@ -79,5 +79,28 @@ contains
     integer, intent(out) :: status
     call backend_kernel(kernel_name, dim, r, h, w, dwdr, status)
   end subroutine api_kernel
+
+  !> Kernel values and dW/dr at n distances (vectorised api_kernel).
+  subroutine api_kernel_values(kernel_name, dim, n, r, h, w, dwdr, status)
+    character(len=*), intent(in) :: kernel_name
+    integer, intent(in) :: dim, n
+    real(dp), intent(in) :: r(n), h
+    real(dp), intent(out) :: w(n), dwdr(n)
+    integer, intent(out) :: status
+    integer :: k
+
+    w = 0.0_dp
+    dwdr = 0.0_dp
+    do k = 1, n
+      call backend_kernel(kernel_name, dim, r(k), h, w(k), dwdr(k), status)
+      if (status /= 0) return
+    end do
+  end subroutine api_kernel_values
+
+  !> Number of OpenMP threads the solver will use (1 without OpenMP).
+  subroutine api_threads(threads)
+    integer, intent(out) :: threads
+    call backend_threads(threads)
+  end subroutine api_threads
 
 end module pysph_api

@@ -3,8 +3,9 @@
 !> - Cubic B-spline (Monaghan & Lattanzio 1985; thesis Eq. 7), support 2h, normalisation
 !>   1/h, 15/(7 pi h^2), 3/(2 pi h^3) in 1, 2, 3 D.
 !> - Quintic spline (Morris 1996), support 3h, normalisation 1/(120 h), 7/(478 pi h^2),
-!>   3/(359 pi h^3). Its derivative is differentiated term by term here; the Liu & Liu (2003)
-!>   code's quintic gradient is wrong for q <= 1.
+!>   1/(120 pi h^3). The 3D constant follows from int W dV = 1 (int_0^3 f(q) q^2 dq = 30); the
+!>   3/(359 pi h^3) printed in Liu & Liu (2003) integrates to 1.0028. The derivative is taken
+!>   term by term here; the Liu & Liu code's quintic gradient is wrong for q <= 1.
 !> - Wendland C2 (Wendland 1995; Dehnen & Aly 2012 scaling to support 2h):
 !>   1D: 5/(8h) (1 - q/2)^3 (1.5 q + 1); 2D/3D: sigma (1 - q/2)^4 (2 q + 1) with
 !>   sigma = 7/(4 pi h^2), 21/(16 pi h^3).
@@ -96,7 +97,7 @@ contains
     case (2)
       sigma = 7.0_dp / (478.0_dp * pi * h * h)
     case default
-      sigma = 3.0_dp / (359.0_dp * pi * h * h * h)
+      sigma = 1.0_dp / (120.0_dp * pi * h * h * h)
     end select
     t1 = max(3.0_dp - q, 0.0_dp)
     t2 = max(2.0_dp - q, 0.0_dp)

@@ -1,0 +1,50 @@
+"""Shared fixtures: the installed solver executable, the cases folder, the compiled API."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CASES = REPO / "cases"
+
+#: True when the suite runs against the debug build (floating-point exceptions trap there).
+DEBUG_BUILD = os.environ.get("PYSPH_DEBUG_BUILD") == "1"
+
+
+def find_sphsim():
+    """sphsim next to this Python (the virtual environment's bin/), else on PATH."""
+    beside = Path(sys.executable).parent / "sphsim"
+    if beside.exists():
+        return str(beside)
+    found = shutil.which("sphsim")
+    if found is None:
+        raise RuntimeError("sphsim is not installed: run 'bash .ci/setup'")
+    return found
+
+
+@pytest.fixture(scope="session")
+def sphsim():
+    return find_sphsim()
+
+
+@pytest.fixture(scope="session")
+def cases():
+    return CASES
+
+
+@pytest.fixture(scope="session")
+def api():
+    from pysph_fortran import _core
+    return _core.pysph_api
+
+
+def run_sphsim(*args, threads=None, check=False, timeout=600):
+    """Run sphsim and return the CompletedProcess (text output)."""
+    env = dict(os.environ)
+    if threads is not None:
+        env["OMP_NUM_THREADS"] = str(threads)
+    return subprocess.run([find_sphsim(), *map(str, args)], capture_output=True, text=True,
+                          env=env, check=check, timeout=timeout)

@@ -1,0 +1,82 @@
+"""Kernels through the compiled API: normalisation, gradient, compact support, and the
+double-precision mapping of the f2py wrapper."""
+import math
+
+import numpy as np
+import pytest
+
+KERNELS = {"cubic_spline": 2.0, "quintic_spline": 3.0, "wendland_c2": 2.0}
+
+
+def kernel(api, name, dim, r, h):
+    r = np.ascontiguousarray(r, dtype=np.float64).ravel()
+    w, dwdr, status = api.api_kernel_values(name, dim, r, h)
+    assert status == 0
+    return w, dwdr
+
+
+def test_wrapper_returns_double_precision(api):
+    # W(0) of the 1D cubic spline is 2/3 / h: a float32 mapping would give 0.6666666865.
+    w, dwdr, status = api.api_kernel("cubic_spline", 1, 0.0, 1.0)
+    assert status == 0
+    assert w == 2.0 / 3.0
+    assert dwdr == 0.0
+
+
+@pytest.mark.parametrize("name", KERNELS)
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_kernel_integrates_to_one(api, name, dim):
+    # Lattice sum of W over a fine grid centred on the particle: sum W dx^d -> 1.
+    h = 0.7
+    kappa = KERNELS[name]
+    n_per_h = {1: 400, 2: 60, 3: 24}[dim]
+    dx = h / n_per_h
+    m = int(math.ceil(kappa * n_per_h)) + 1
+    axis = dx * np.arange(-m, m + 1)
+    grids = np.meshgrid(*([axis] * dim), indexing="ij")
+    r = np.sqrt(sum(g**2 for g in grids))
+    w, _ = kernel(api, name, dim, r, h)
+    integral = w.sum() * dx**dim
+    assert abs(integral - 1.0) < 1e-6, integral
+
+
+@pytest.mark.parametrize("name", KERNELS)
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_gradient_matches_finite_difference(api, name, dim):
+    h = 1.3
+    r = np.linspace(0.01, KERNELS[name] * h - 0.01, 400)
+    step = 1e-6
+    w_plus, _ = kernel(api, name, dim, r + step, h)
+    w_minus, _ = kernel(api, name, dim, r - step, h)
+    _, dwdr = kernel(api, name, dim, r, h)
+    numeric = (w_plus - w_minus) / (2 * step)
+    scale = np.abs(dwdr).max()
+    assert np.abs(numeric - dwdr).max() < 1e-6 * scale
+
+
+@pytest.mark.parametrize("name", KERNELS)
+def test_compact_support_positive_and_decreasing(api, name):
+    h = 0.5
+    kappa = KERNELS[name]
+    r = np.linspace(0.0, 1.5 * kappa * h, 3001)
+    w, dwdr = kernel(api, name, 3, r, h)
+    inside = r < kappa * h
+    assert np.all(w[~inside] == 0.0) and np.all(dwdr[~inside] == 0.0)
+    assert np.all(w[inside] > 0.0)
+    assert np.all(np.diff(w[inside]) <= 0.0)
+    assert np.all(dwdr[inside] <= 0.0)
+
+
+def test_quintic_gradient_inside_q_below_one(api):
+    # The Liu & Liu code's quintic gradient is wrong for q <= 1; ours must match the
+    # derivative of W there: dW/dq = sigma [-5 (3-q)^4 + 30 (2-q)^4 - 75 (1-q)^4], 1D sigma=1/120h.
+    h = 1.0
+    q = np.array([0.1, 0.5, 0.9])
+    _, dwdr = kernel(api, "quintic_spline", 1, q * h, h)
+    expected = (-5 * (3 - q) ** 4 + 30 * (2 - q) ** 4 - 75 * (1 - q) ** 4) / 120.0
+    np.testing.assert_allclose(dwdr, expected, rtol=1e-13)
+
+
+def test_unknown_kernel_is_refused(api):
+    *_, status = api.api_kernel("gaussian", 1, 0.0, 1.0)
+    assert status == 2
