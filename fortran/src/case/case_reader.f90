@@ -217,7 +217,7 @@ contains
       generator%shape = shape_box
     end select
     if (generator%shape /= dim) then
-      call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'shape')) // &
         "&particles: shape '" // shape // "' does not fit dimension " // to_text(dim) // &
         "; use 'line' in 1D, 'rectangle' in 2D, 'box' in 3D")
       return
@@ -455,7 +455,7 @@ contains
     type(error_t), allocatable, intent(out) :: error
 
     call fatal_error(error, status_case_error, where(context%path, line) // "&" // context%group%name // &
-      ": " // def%name // " = " // trim(raw) // " is " // reason // "; allowed: " // allowed_text(def) // &
+      ": " // def%name // " = " // trim(raw) // ": " // reason // "; allowed: " // allowed_text(def) // &
       " (" // def%help // ", unit " // def%unit // ")")
   end subroutine bad_value
 

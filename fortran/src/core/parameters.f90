@@ -169,12 +169,12 @@ contains
       text = ''
       if (def%has_lower) then
         write (buffer, '(g0)') def%lower
-        text = merge('>= ', '>  ', def%lower_inclusive) // trim(compact(buffer))
+        text = trim(merge('>=', '> ', def%lower_inclusive)) // ' ' // trim(compact(buffer))
       end if
       if (def%has_upper) then
         write (buffer, '(g0)') def%upper
         if (len(text) > 0) text = text // ' and '
-        text = text // merge('<= ', '<  ', def%upper_inclusive) // trim(compact(buffer))
+        text = text // trim(merge('<=', '< ', def%upper_inclusive)) // ' ' // trim(compact(buffer))
       end if
       if (def%kind == kind_real_vector) then
         text = '1 to 3 numbers'

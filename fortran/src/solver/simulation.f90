@@ -41,6 +41,7 @@ module simulation
     integer :: step = 0
     integer :: last_frame_step = -1
     logical :: synchronised = .false.  !< rates evaluated at the current time
+    logical :: ready = .false.         !< particles exist: the run can step and write frames
     logical :: failed = .false.
     character(len=:), allocatable :: failure
     real(dp) :: wall(6) = 0.0_dp
@@ -61,6 +62,7 @@ contains
     call create_particles(sim%case, sim%p, error)
     if (allocated(error)) return
     call start_leapfrog(sim%p)
+    sim%ready = .true.
     sim%failure = ''
     if (len_trim(out_path) > 0) then
       call h5part_create(sim%output, trim(out_path), sim%case, error)
@@ -196,6 +198,10 @@ contains
       call fatal_error(error, status_run_failure, 'the run has already failed: ' // sim%failure)
       return
     end if
+    if (.not. sim%ready) then
+      call fatal_error(error, status_case_error, 'the simulation was not set up')
+      return
+    end if
     taken = 0
     do
       if (simulation_is_finished(sim)) exit
@@ -218,7 +224,7 @@ contains
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
 
-    if (.not. sim%failed .and. sim%last_frame_step /= sim%step) then
+    if (sim%ready .and. .not. sim%failed .and. sim%last_frame_step /= sim%step) then
       call simulation_synchronise(sim, error)
       if (allocated(error)) then
         call record_failure(sim, error)
