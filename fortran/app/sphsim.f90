@@ -156,13 +156,13 @@ contains
     integer, intent(in) :: code
     select case (code)
     case (1)
-      error stop 1, quiet=.true.
+      stop 1, quiet=.true.
     case (2)
-      error stop 2, quiet=.true.
+      stop 2, quiet=.true.
     case (3)
-      error stop 3, quiet=.true.
+      stop 3, quiet=.true.
     case default
-      error stop 4, quiet=.true.
+      stop 4, quiet=.true.
     end select
   end subroutine exit_with
 

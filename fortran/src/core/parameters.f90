@@ -3,6 +3,7 @@
 !> generated from it, so the reader, the help and the documentation cannot drift apart.
 module parameters
   use kinds, only: dp
+  use strings, only: to_text
   implicit none
   private
   public :: param_def_t, parameter_table, find_parameter, describe_parameters, known_groups, allowed_text
@@ -154,7 +155,6 @@ contains
   function allowed_text(def) result(text)
     type(param_def_t), intent(in) :: def
     character(len=:), allocatable :: text
-    character(len=32) :: buffer
 
     select case (def%kind)
     case (kind_string)
@@ -168,13 +168,11 @@ contains
     case default
       text = ''
       if (def%has_lower) then
-        write (buffer, '(g0)') def%lower
-        text = trim(merge('>=', '> ', def%lower_inclusive)) // ' ' // trim(compact(buffer))
+        text = trim(merge('>=', '> ', def%lower_inclusive)) // ' ' // to_text(def%lower)
       end if
       if (def%has_upper) then
-        write (buffer, '(g0)') def%upper
         if (len(text) > 0) text = text // ' and '
-        text = text // trim(merge('<=', '< ', def%upper_inclusive)) // ' ' // trim(compact(buffer))
+        text = text // trim(merge('<=', '< ', def%upper_inclusive)) // ' ' // to_text(def%upper)
       end if
       if (def%kind == kind_real_vector) then
         text = '1 to 3 numbers'
@@ -199,22 +197,6 @@ contains
       end if
     end do
   end function replace_bars
-
-  !> Shorten g0 output of a whole number ("1.0000000000000000" -> "1").
-  function compact(number) result(text)
-    character(len=*), intent(in) :: number
-    character(len=:), allocatable :: text
-    integer :: last
-
-    text = trim(adjustl(number))
-    if (index(text, 'E') > 0 .or. index(text, 'e') > 0 .or. index(text, '.') == 0) return
-    last = len(text)
-    do while (last > 1 .and. text(last:last) == '0')
-      last = last - 1
-    end do
-    if (text(last:last) == '.') last = last - 1
-    text = text(1:last)
-  end function compact
 
   !> Write the table to a unit, as plain text (`--describe`) or as Markdown (cases/README.md).
   subroutine describe_parameters(unit, markdown)
