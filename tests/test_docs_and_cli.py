@@ -8,7 +8,8 @@ import pytest
 import pysph_fortran as pf
 from conftest import REPO, run_sphsim
 
-CLI = [sys.executable, "-m", "pysph_fortran.cli"]
+# The installed console script, run outside the source tree so the installed package is used.
+CLI = [str(Path(sys.executable).parent / "pysph-fortran")]
 
 
 def test_cases_readme_is_generated_from_the_parameter_table():
@@ -35,8 +36,8 @@ def test_shipped_cases_are_valid(cases):
         pf.Case.from_file(path).check()
 
 
-def cli(*args, cwd=None):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd)
+def cli(*args):
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=Path.home())
 
 
 def test_cli_run_info_plot(cases, tmp_path):

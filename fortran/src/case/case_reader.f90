@@ -11,7 +11,8 @@ module case_reader
   use namelist_parser, only: nml_group_t, parse_namelist_file, split_items, lower_case
   use case_type, only: case_t, material_settings_t, generator_settings_t, resolved_param_t, &
     density_summation, &
-    density_continuity, search_direct, model_ideal_gas, shape_line, shape_rectangle, shape_box
+    density_continuity, search_direct, model_ideal_gas, shape_line, shape_rectangle, shape_box, &
+    shape_disc, shape_cylinder, shape_file
   implicit none
   private
   public :: read_case
@@ -204,22 +205,35 @@ contains
     type(error_t), allocatable, intent(out) :: error
     character(len=:), allocatable :: shape
     integer :: d, k, dim, line
+    logical :: fits
 
     dim = case%run%dimension
     call get_string(context, table, 'shape', shape, case, error)
     if (allocated(error)) return
+    fits = .true.
     select case (shape)
     case ('line')
       generator%shape = shape_line
+      fits = dim == 1
     case ('rectangle')
       generator%shape = shape_rectangle
+      fits = dim == 2
     case ('box')
       generator%shape = shape_box
+      fits = dim == 3
+    case ('disc')
+      generator%shape = shape_disc
+      fits = dim == 2
+    case ('cylinder')
+      generator%shape = shape_cylinder
+      fits = dim == 3
+    case ('file')
+      generator%shape = shape_file
     end select
-    if (generator%shape /= dim) then
+    if (.not. fits) then
       call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'shape')) // &
         "&particles: shape '" // shape // "' does not fit dimension " // to_text(dim) // &
-        "; use 'line' in 1D, 'rectangle' in 2D, 'box' in 3D")
+        "; use 'line' in 1D, 'rectangle' or 'disc' in 2D, 'box' or 'cylinder' in 3D, or 'file'")
       return
     end if
     call get_integer(context, table, 'material', generator%material, case, error)
@@ -233,19 +247,59 @@ contains
         "&particles: material = " // to_text(generator%material) // " is not defined by any &material group")
       return
     end if
-    call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
-    if (allocated(error)) return
-    call get_vector(context, table, 'x_max', dim, generator%x_max, case, error)
-    if (allocated(error)) return
-    do d = 1, dim
-      if (generator%x_max(d) <= generator%x_min(d)) then
-        line = entry_line(context, 'x_max')
-        call fatal_error(error, status_case_error, where(context%path, line) // &
-          "&particles: x_max must exceed x_min in every direction; component " // to_text(d) // " is " // &
-          to_text(generator%x_max(d)) // " <= " // to_text(generator%x_min(d)))
+
+    ! Each shape takes its own parameters; one that belongs to another shape is an error.
+    select case (generator%shape)
+    case (shape_line, shape_rectangle, shape_box)
+      call check_shape_parameters(context, shape, [character(len=12) :: 'x_min', 'x_max'], &
+        [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file'], error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'x_max', dim, generator%x_max, case, error)
+      if (allocated(error)) return
+      do d = 1, dim
+        if (generator%x_max(d) <= generator%x_min(d)) then
+          line = entry_line(context, 'x_max')
+          call fatal_error(error, status_case_error, where(context%path, line) // &
+            "&particles: x_max must exceed x_min in every direction; component " // to_text(d) // " is " // &
+            to_text(generator%x_max(d)) // " <= " // to_text(generator%x_min(d)))
+          return
+        end if
+      end do
+    case (shape_disc, shape_cylinder)
+      if (generator%shape == shape_disc) then
+        call check_shape_parameters(context, shape, [character(len=12) :: 'radius'], &
+          [character(len=12) :: 'x_min', 'x_max', 'length', 'file'], error)
+      else
+        call check_shape_parameters(context, shape, [character(len=12) :: 'radius', 'length'], &
+          [character(len=12) :: 'x_min', 'x_max', 'file'], error)
+      end if
+      if (allocated(error)) return
+      call get_vector(context, table, 'centre', dim, generator%centre, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'radius', generator%radius, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'inner_radius', generator%inner_radius, case, error)
+      if (allocated(error)) return
+      if (generator%inner_radius >= generator%radius) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'inner_radius')) // &
+          "&particles: inner_radius = " // to_text(generator%inner_radius) // " must be below radius = " // &
+          to_text(generator%radius))
         return
       end if
-    end do
+      if (generator%shape == shape_cylinder) then
+        call get_real(context, table, 'length', generator%length, case, error)
+        if (allocated(error)) return
+      end if
+    case (shape_file)
+      call check_shape_parameters(context, shape, [character(len=12) :: 'file'], &
+        [character(len=12) :: 'x_min', 'x_max', 'centre', 'radius', 'inner_radius', 'length', 'offset'], error)
+      if (allocated(error)) return
+      call get_string(context, table, 'file', generator%file, case, error)
+      if (allocated(error)) return
+      generator%file = relative_to(context%path, generator%file)
+    end select
     call get_real(context, table, 'spacing', generator%spacing, case, error)
     if (allocated(error)) return
     call get_real(context, table, 'offset', generator%offset, case, error)
@@ -537,6 +591,55 @@ contains
       end if
     end do
   end subroutine open_group
+
+  !> Parameters a shape needs must be given; parameters of other shapes must not be.
+  subroutine check_shape_parameters(context, shape, needed, foreign, error)
+    type(group_context_t), intent(in) :: context
+    character(len=*), intent(in) :: shape
+    character(len=*), intent(in) :: needed(:), foreign(:)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k
+
+    do k = 1, size(needed)
+      if (.not. has_entry(context, trim(needed(k)))) then
+        call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+          "&particles: shape '" // shape // "' needs '" // trim(needed(k)) // "'")
+        return
+      end if
+    end do
+    do k = 1, size(foreign)
+      if (has_entry(context, trim(foreign(k)))) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, trim(foreign(k)))) // &
+          "&particles: '" // trim(foreign(k)) // "' is not used by shape '" // shape // "'")
+        return
+      end if
+    end do
+  end subroutine check_shape_parameters
+
+  logical function has_entry(context, name)
+    type(group_context_t), intent(in) :: context
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    has_entry = .false.
+    if (.not. context%present) return
+    do k = 1, size(context%group%entries)
+      if (context%group%entries(k)%key == name) has_entry = .true.
+    end do
+  end function has_entry
+
+  !> A relative path in a case file is relative to the case file's folder.
+  function relative_to(case_path, path) result(resolved)
+    character(len=*), intent(in) :: case_path, path
+    character(len=:), allocatable :: resolved
+    integer :: slash
+
+    resolved = path
+    if (len(path) == 0) return
+    if (path(1:1) == '/') return
+    slash = index(case_path, '/', back=.true.)
+    if (slash > 0) resolved = case_path(1:slash) // path
+  end function relative_to
 
   integer function entry_line(context, name) result(line)
     type(group_context_t), intent(in) :: context

@@ -10,12 +10,13 @@ module case_type
   public :: density_summation, density_continuity
   public :: search_direct
   public :: model_ideal_gas
-  public :: shape_line, shape_rectangle, shape_box
+  public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file
 
   integer, parameter :: density_summation = 1, density_continuity = 2
   integer, parameter :: search_direct = 1
   integer, parameter :: model_ideal_gas = 1
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
+  integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6
 
   type :: run_settings_t
     character(len=:), allocatable :: name
@@ -53,6 +54,9 @@ module case_type
     integer :: material = 1            !< material id as written in the case
     integer :: material_index = 1      !< position in case%materials
     real(dp) :: x_min(3) = 0.0_dp, x_max(3) = 0.0_dp
+    real(dp) :: centre(3) = 0.0_dp
+    real(dp) :: radius = 0.0_dp, inner_radius = 0.0_dp, length = 0.0_dp
+    character(len=:), allocatable :: file   !< shape 'file': path as resolved against the case file
     real(dp) :: spacing = 0.0_dp
     real(dp) :: offset = 0.5_dp
     real(dp) :: density = 0.0_dp

@@ -115,14 +115,27 @@ contains
       entry('material', 'gamma', kind_real, '-', '1.4', 'ideal gas: ratio of specific heats', &
             gt=1.0_dp, le=10.0_dp), &
       ! ---- &particles: one group per particle generator
-      entry('particles', 'shape', kind_string, '-', '', 'lattice generator', &
-            choices='line|rectangle|box', required=.true.), &
+      entry('particles', 'shape', kind_string, '-', '', &
+            'generator: a lattice filling x_min..x_max (line 1D, rectangle 2D, box 3D), a disc or ' // &
+            'annulus around centre (2D), a cylinder along z (3D), or positions read from a file', &
+            choices='line|rectangle|box|disc|cylinder|file', required=.true.), &
       entry('particles', 'material', kind_integer, '-', '1', 'material id of the particles', &
             ge=1.0_dp, le=1000.0_dp), &
-      entry('particles', 'x_min', kind_real_vector, 'm', '', 'lower corner of the filled region', &
-            required=.true.), &
-      entry('particles', 'x_max', kind_real_vector, 'm', '', 'upper corner of the filled region', &
-            required=.true.), &
+      entry('particles', 'x_min', kind_real_vector, 'm', '', &
+            'line/rectangle/box: lower corner of the filled region (required there)'), &
+      entry('particles', 'x_max', kind_real_vector, 'm', '', &
+            'line/rectangle/box: upper corner of the filled region (required there)'), &
+      entry('particles', 'centre', kind_real_vector, 'm', '0', &
+            'disc: centre; cylinder: centre of the bottom face'), &
+      entry('particles', 'radius', kind_real, 'm', '', 'disc/cylinder: outer radius (required there)', &
+            gt=0.0_dp), &
+      entry('particles', 'inner_radius', kind_real, 'm', '0', &
+            'disc/cylinder: inner radius, for rings and tubes', ge=0.0_dp), &
+      entry('particles', 'length', kind_real, 'm', '', 'cylinder: length along z (required there)', &
+            gt=0.0_dp), &
+      entry('particles', 'file', kind_string, '-', '', &
+            'file: text file of positions, one particle a line (x [y [z]], then optionally the ' // &
+            'velocity components); relative to the case file; # starts a comment'), &
       entry('particles', 'spacing', kind_real, 'm', '', 'lattice spacing', gt=0.0_dp, required=.true.), &
       entry('particles', 'offset', kind_real, '-', '0.5', &
             'lattice offset from x_min in spacings: 0.5 centres particles in their cells, 0 puts one on x_min', &
@@ -233,8 +246,9 @@ contains
         end if
       end if
       default = table(k)%default
+      if (table(k)%kind == kind_string .and. len(default) > 0) default = "'" // default // "'"
+      if (len(default) == 0) default = '(none)'
       if (table(k)%required) default = '(required)'
-      if (table(k)%kind == kind_string .and. .not. table(k)%required) default = "'" // default // "'"
       if (markdown) then
         write (unit, '(a)') '| `' // table(k)%name // '` | ' // table(k)%unit // ' | ' // default // &
           ' | ' // allowed_text(table(k)) // ' | ' // table(k)%help // ' |'

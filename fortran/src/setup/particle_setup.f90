@@ -1,18 +1,29 @@
-!> Turns the case's lattice generators into particles. A generator fills [x_min, x_max] with a
-!> lattice of the given spacing: n_d = nint((x_max - x_min)/spacing) points per direction at
-!> x_min + (k - 1 + offset) spacing. Mass = density * spacing^dim, so regions of different
-!> spacing and density can carry equal masses (the Liu & Liu shock tube).
+!> Turns the case's generators into particles.
+!> - line/rectangle/box fill [x_min, x_max] with a lattice of the given spacing:
+!>   n_d = nint((x_max - x_min)/spacing) points per direction at x_min + (k - 1 + offset) spacing.
+!> - disc (2D) and cylinder (3D, along z) keep the points of such a lattice around `centre`
+!>   whose distance from the axis lies in [inner_radius, radius).
+!> - file reads one particle a line: dim position columns, optionally dim velocity columns.
+!> Mass = density * spacing^dim, so regions of different spacing and density can carry equal
+!> masses (the Liu & Liu shock tube).
 module particle_setup
   use kinds, only: dp
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
-  use case_type, only: case_t, generator_settings_t
+  use case_type, only: case_t, generator_settings_t, shape_line, shape_rectangle, shape_box, &
+    shape_disc, shape_cylinder, shape_file
   use particles, only: particles_t, allocate_particles, type_real
   implicit none
   private
   public :: create_particles
 
-  integer, parameter :: max_particles = 200000000
+  real(dp), parameter :: max_particles = 2.0e8_dp
+
+  !> Positions (and velocities, for file input) produced by one generator.
+  type :: generated_t
+    real(dp), allocatable :: x(:, :)
+    real(dp), allocatable :: v(:, :)   !< allocated only when the generator gives velocities
+  end type generated_t
 
 contains
 
@@ -20,77 +31,44 @@ contains
     type(case_t), intent(in) :: case
     type(particles_t), intent(out) :: p
     type(error_t), allocatable, intent(out) :: error
-    integer :: g, dim, total, next
-    integer :: counts(3)
-    real(dp) :: estimate
+    type(generated_t), allocatable :: made(:)
+    integer :: g, dim, total, next, k, count
+    real(dp) :: h, mass
 
     dim = case%run%dimension
+    allocate (made(size(case%generators)))
     total = 0
     do g = 1, size(case%generators)
-      call lattice_counts(case%generators(g), dim, counts, estimate)
-      if (estimate > real(max_particles, dp)) then
-        call fatal_error(error, status_case_error, case%path // ": &particles group " // to_text(g) // &
-          " would create " // to_text(estimate) // " particles; the limit is " // to_text(max_particles) // &
-          " (check spacing against x_min/x_max)")
+      call generate(case%generators(g), dim, made(g), error)
+      if (allocated(error)) then
+        error%message = case%path // ': &particles group ' // to_text(g) // ': ' // error%message
         return
       end if
-      if (product(counts(1:dim)) == 0) then
-        call fatal_error(error, status_case_error, case%path // ": &particles group " // to_text(g) // &
-          " creates no particle: spacing " // to_text(case%generators(g)%spacing) // &
-          " is larger than the region")
+      count = size(made(g)%x, 2)
+      if (count == 0) then
+        call fatal_error(error, status_case_error, case%path // ': &particles group ' // to_text(g) // &
+          ' creates no particle (is spacing = ' // to_text(case%generators(g)%spacing) // &
+          ' larger than the region?)')
         return
       end if
-      total = total + product(counts(1:dim))
+      total = total + count
     end do
 
     call allocate_particles(p, total, dim, 0, 0)
     next = 0
     do g = 1, size(case%generators)
-      call fill_lattice(case%generators(g), case%sph%h_factor, dim, p, next)
-    end do
-  end subroutine create_particles
-
-  subroutine lattice_counts(gen, dim, counts, estimate)
-    type(generator_settings_t), intent(in) :: gen
-    integer, intent(in) :: dim
-    integer, intent(out) :: counts(3)
-    real(dp), intent(out) :: estimate
-    real(dp) :: extent
-    integer :: d
-
-    counts = 1
-    estimate = 1.0_dp
-    do d = 1, dim
-      extent = (gen%x_max(d) - gen%x_min(d)) / gen%spacing
-      estimate = estimate * extent
-      if (extent > real(max_particles, dp)) then
-        counts(d) = max_particles
-      else
-        counts(d) = nint(extent)
-      end if
-    end do
-  end subroutine lattice_counts
-
-  subroutine fill_lattice(gen, h_factor, dim, p, next)
-    type(generator_settings_t), intent(in) :: gen
-    real(dp), intent(in) :: h_factor
-    integer, intent(in) :: dim
-    type(particles_t), intent(inout) :: p
-    integer, intent(inout) :: next
-    integer :: counts(3), i, j, k, idx(3)
-    real(dp) :: estimate, mass, h
-
-    call lattice_counts(gen, dim, counts, estimate)
-    mass = gen%density * gen%spacing**dim
-    h = gen%h
-    if (h <= 0.0_dp) h = h_factor * gen%spacing
-    do k = 1, counts(3)
-      do j = 1, counts(2)
-        do i = 1, counts(1)
+      associate (gen => case%generators(g))
+        mass = gen%density * gen%spacing**dim
+        h = gen%h
+        if (h <= 0.0_dp) h = case%sph%h_factor * gen%spacing
+        do k = 1, size(made(g)%x, 2)
           next = next + 1
-          idx = [i, j, k]
-          p%x(1:dim, next) = gen%x_min(1:dim) + (real(idx(1:dim) - 1, dp) + gen%offset) * gen%spacing
-          p%v(1:dim, next) = gen%velocity(1:dim)
+          p%x(1:dim, next) = made(g)%x(1:dim, k)
+          if (allocated(made(g)%v)) then
+            p%v(1:dim, next) = made(g)%v(1:dim, k)
+          else
+            p%v(1:dim, next) = gen%velocity(1:dim)
+          end if
           p%mass(next) = mass
           p%rho(next) = gen%density
           p%e(next) = gen%energy
@@ -99,8 +77,149 @@ contains
           p%ptype(next) = type_real
           p%material(next) = gen%material_index
         end do
+      end associate
+    end do
+  end subroutine create_particles
+
+  subroutine generate(gen, dim, made, error)
+    type(generator_settings_t), intent(in) :: gen
+    integer, intent(in) :: dim
+    type(generated_t), intent(out) :: made
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: lower(3), upper(3)
+
+    select case (gen%shape)
+    case (shape_line, shape_rectangle, shape_box)
+      call lattice(gen%x_min, gen%x_max, gen%spacing, gen%offset, dim, made%x, error)
+    case (shape_disc, shape_cylinder)
+      lower = gen%centre - gen%radius
+      upper = gen%centre + gen%radius
+      if (gen%shape == shape_cylinder) then
+        lower(3) = gen%centre(3)
+        upper(3) = gen%centre(3) + gen%length
+      end if
+      call lattice(lower, upper, gen%spacing, gen%offset, dim, made%x, error)
+      if (allocated(error)) return
+      call keep_annulus(made%x, gen%centre, gen%inner_radius, gen%radius)
+    case (shape_file)
+      call read_particle_file(gen%file, dim, made, error)
+    end select
+  end subroutine generate
+
+  subroutine lattice(lower, upper, spacing, offset, dim, x, error)
+    real(dp), intent(in) :: lower(3), upper(3), spacing, offset
+    integer, intent(in) :: dim
+    real(dp), allocatable, intent(out) :: x(:, :)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: counts(3), i, j, k, next, idx(3)
+    real(dp) :: estimate
+
+    counts = 1
+    estimate = product((upper(1:dim) - lower(1:dim)) / spacing)
+    if (estimate > max_particles) then
+      allocate (x(dim, 0))
+      call fatal_error(error, status_case_error, 'the lattice would hold ' // to_text(estimate) // &
+        ' particles; the limit is ' // to_text(max_particles) // ' (check spacing against the region)')
+      return
+    end if
+    counts(1:dim) = nint((upper(1:dim) - lower(1:dim)) / spacing)
+    allocate (x(dim, product(counts(1:dim))))
+    next = 0
+    do k = 1, counts(3)
+      do j = 1, counts(2)
+        do i = 1, counts(1)
+          next = next + 1
+          idx = [i, j, k]
+          x(1:dim, next) = lower(1:dim) + (real(idx(1:dim) - 1, dp) + offset) * spacing
+        end do
       end do
     end do
-  end subroutine fill_lattice
+  end subroutine lattice
+
+  !> Keep the points whose distance from the z axis through `centre` is in [inner, outer).
+  subroutine keep_annulus(x, centre, inner, outer)
+    real(dp), allocatable, intent(inout) :: x(:, :)
+    real(dp), intent(in) :: centre(3), inner, outer
+    logical, allocatable :: keep(:)
+    real(dp) :: r
+    integer :: k
+
+    allocate (keep(size(x, 2)))
+    do k = 1, size(x, 2)
+      r = sqrt((x(1, k) - centre(1))**2 + (x(2, k) - centre(2))**2)
+      keep(k) = r >= inner .and. r < outer
+    end do
+    x = x(:, pack([(k, k = 1, size(x, 2))], keep))
+  end subroutine keep_annulus
+
+  !> Text file: per line dim positions, optionally followed by dim velocities; '#' comments.
+  subroutine read_particle_file(path, dim, made, error)
+    character(len=*), intent(in) :: path
+    integer, intent(in) :: dim
+    type(generated_t), intent(out) :: made
+    type(error_t), allocatable, intent(out) :: error
+    integer :: unit, iostat, line_number, n, columns, count, k
+    character(len=1024) :: line
+    real(dp) :: values(6)
+    real(dp), allocatable :: rows(:, :)
+
+    allocate (made%x(dim, 0))
+    open (newunit=unit, file=path, status='old', action='read', iostat=iostat)
+    if (iostat /= 0) then
+      call fatal_error(error, status_case_error, "particle file '" // path // "' cannot be opened")
+      return
+    end if
+    allocate (rows(2 * dim, 1024))
+    count = 0
+    columns = 0
+    line_number = 0
+    do
+      read (unit, '(a)', iostat=iostat) line
+      if (iostat /= 0) exit
+      line_number = line_number + 1
+      k = index(line, '#')
+      if (k > 0) line(k:) = ' '
+      if (len_trim(line) == 0) cycle
+      n = count_columns(line)
+      if (columns == 0) columns = n
+      if ((n /= dim .and. n /= 2 * dim) .or. n /= columns) then
+        call fatal_error(error, status_case_error, path // ':' // to_text(line_number) // ': expected ' // &
+          to_text(dim) // ' position columns, optionally followed by ' // to_text(dim) // &
+          ' velocity columns, in every line; found ' // to_text(n))
+        close (unit)
+        return
+      end if
+      read (line, *, iostat=iostat) values(1:n)
+      if (iostat /= 0) then
+        call fatal_error(error, status_case_error, path // ':' // to_text(line_number) // ': not a number in "' // &
+          trim(line) // '"')
+        close (unit)
+        return
+      end if
+      count = count + 1
+      if (count > size(rows, 2)) rows = reshape(rows, [2 * dim, 2 * size(rows, 2)], pad=[0.0_dp])
+      rows(1:n, count) = values(1:n)
+    end do
+    close (unit)
+    made%x = rows(1:dim, 1:count)
+    if (columns == 2 * dim) made%v = rows(dim + 1:2 * dim, 1:count)
+  end subroutine read_particle_file
+
+  integer function count_columns(line) result(n)
+    character(len=*), intent(in) :: line
+    integer :: k
+    logical :: in_word
+
+    n = 0
+    in_word = .false.
+    do k = 1, len_trim(line)
+      if (line(k:k) == ' ' .or. line(k:k) == ',' .or. line(k:k) == achar(9)) then
+        in_word = .false.
+      else if (.not. in_word) then
+        in_word = .true.
+        n = n + 1
+      end if
+    end do
+  end function count_columns
 
 end module particle_setup
