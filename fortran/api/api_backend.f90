@@ -10,10 +10,14 @@ module api_backend
   use case_reader, only: read_case
   use parameters, only: describe_parameters
   use kernel, only: kernel_w_dwdr, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+  use neighbour_search, only: search_state_t, search_settings_t, search_prepare, search_pairs, &
+    compare_with_direct, search_direct, search_cell_list, search_position_code
+  use position_code, only: sort_auto, sort_insertion, sort_radix
+  use pair_list, only: pair_list_t
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
-  public :: backend_describe, backend_kernel, backend_threads
+  public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
 
   integer, parameter :: message_length = 2048
 
@@ -161,6 +165,125 @@ contains
     end if
     call kernel_w_dwdr(kernel_id, dim, r, h, w, dwdr)
   end subroutine backend_kernel
+
+  !> One neighbour search of fixed points, for tests and benchmarks. Rows come back in the
+  !> caller's particle order with neighbours ascending, whatever order the method works in.
+  !> status 5: capacity too small (n_entries says how much is needed).
+  subroutine backend_find_pairs(method, kernel_name, box_factor, skin_factor, sort, x, h, start, &
+      neighbour, n_entries, status)
+    character(len=*), intent(in) :: method, kernel_name, sort
+    real(dp), intent(in) :: box_factor, skin_factor
+    real(dp), intent(in) :: x(:, :), h(:)
+    integer, intent(out) :: start(:), neighbour(:)
+    integer, intent(out) :: n_entries, status
+    type(search_settings_t) :: settings
+    type(search_state_t) :: state
+    type(pair_list_t) :: pairs
+    integer, allocatable :: order(:), place(:), row(:)
+    real(dp), allocatable :: xs(:, :), hs(:), v(:, :)
+    logical :: reorder
+    integer :: n, i, k, original, next
+
+    n = size(x, 2)
+    status = status_ok
+    start = 1
+    n_entries = 0
+    select case (method)
+    case ('direct')
+      settings%method = search_direct
+    case ('cell_list')
+      settings%method = search_cell_list
+    case ('position_code')
+      settings%method = search_position_code
+    case default
+      status = status_case_error
+      return
+    end select
+    select case (kernel_name)
+    case ('quintic_spline')
+      settings%kernel = kernel_quintic_spline
+    case ('wendland_c2')
+      settings%kernel = kernel_wendland_c2
+    case default
+      settings%kernel = kernel_cubic_spline
+    end select
+    select case (sort)
+    case ('insertion')
+      settings%sort = sort_insertion
+    case ('radix')
+      settings%sort = sort_radix
+    case default
+      settings%sort = sort_auto
+    end select
+    settings%box_factor = box_factor
+    settings%skin_factor = skin_factor
+
+    xs = x
+    hs = h
+    allocate (v(size(x, 1), n), order(n), place(n))
+    v = 0.0_dp
+    order = [(i, i = 1, n)]
+    call search_prepare(state, settings, xs, hs, v, 0.0_dp, order, reorder)
+    if (reorder) then
+      xs = xs(:, order)
+      hs = hs(order)
+    end if
+    call search_pairs(state, settings, xs, hs, pairs)
+    n_entries = pairs%n_entries
+    if (n_entries > size(neighbour)) then
+      status = 5
+      return
+    end if
+    ! place(original) = index in the search's order
+    do k = 1, n
+      place(order(k)) = k
+    end do
+    next = 1
+    do original = 1, n
+      start(original) = next
+      k = place(original)
+      row = order(pairs%neighbour(pairs%start(k):pairs%start(k + 1) - 1))
+      call sort_ascending(row)
+      neighbour(next:next + size(row) - 1) = row
+      next = next + size(row)
+    end do
+    start(n + 1) = next
+  end subroutine backend_find_pairs
+
+  subroutine backend_check_pairs(x, h, start, neighbour, status, message)
+    real(dp), intent(in) :: x(:, :), h(:)
+    integer, intent(in) :: start(:), neighbour(:)
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    type(pair_list_t) :: pairs
+    character(len=:), allocatable :: report
+    integer :: i
+
+    pairs%n = size(x, 2)
+    pairs%start = start
+    pairs%neighbour = neighbour
+    pairs%n_entries = size(neighbour)
+    report = compare_with_direct(pairs, x, h, kernel_cubic_spline, [(i, i = 1, size(x, 2))])
+    status = status_ok
+    message = report
+    if (len(report) > 0) status = 3
+  end subroutine backend_check_pairs
+
+  subroutine sort_ascending(values)
+    integer, intent(inout) :: values(:)
+    integer :: i, j, key
+
+    do i = 2, size(values)
+      key = values(i)
+      j = i - 1
+      do while (j >= 1)
+        if (values(j) <= key) exit
+        values(j + 1) = values(j)
+        j = j - 1
+      end do
+      values(j + 1) = key
+    end do
+  end subroutine sort_ascending
 
   subroutine backend_threads(threads)
     !$ use omp_lib, only: omp_get_max_threads

@@ -5,11 +5,12 @@
 module pysph_api
   use kinds, only: dp
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
-    backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads
+    backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
+    backend_check_pairs
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
-  public :: api_describe, api_kernel, api_kernel_values, api_threads
+  public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
 
 contains
 
@@ -96,6 +97,39 @@ contains
       if (status /= 0) return
     end do
   end subroutine api_kernel_values
+
+  !> Pairs of the first n of the points x(:, 1:n) by one search method ('direct', 'cell_list',
+  !> 'position_code'): neighbours of point i are neighbour(start(i):start(i+1)-1), ascending;
+  !> status 5 when capacity is too small (n_entries then gives the size needed). x holds at
+  !> least one point (f2py cannot pass empty arrays), so n = 0 is possible.
+  subroutine api_find_pairs(method, kernel_name, box_factor, skin_factor, sort, dim, n_points, n, x, h, &
+      capacity, start, neighbour, n_entries, status)
+    character(len=*), intent(in) :: method, kernel_name, sort
+    real(dp), intent(in) :: box_factor, skin_factor
+    integer, intent(in) :: dim, n_points, n, capacity
+    real(dp), intent(in) :: x(dim, n_points), h(n_points)
+    integer, intent(out) :: start(n_points + 1), neighbour(capacity)
+    integer, intent(out) :: n_entries, status
+    start = 1
+    if (n < 0 .or. n > n_points) then
+      n_entries = 0
+      status = 2
+      return
+    end if
+    call backend_find_pairs(method, kernel_name, box_factor, skin_factor, sort, x(:, 1:n), h(1:n), &
+      start(1:n + 1), neighbour, n_entries, status)
+  end subroutine api_find_pairs
+
+  !> Compare a pair list (as api_find_pairs returns it) with direct search, as the case option
+  !> search_check does every step: status 3 and the first difference in message if they differ.
+  subroutine api_check_pairs(dim, n, n_entries, x, h, start, neighbour, status, message)
+    integer, intent(in) :: dim, n, n_entries
+    real(dp), intent(in) :: x(dim, n), h(n)
+    integer, intent(in) :: start(n + 1), neighbour(n_entries)
+    integer, intent(out) :: status
+    character(len=2048), intent(out) :: message
+    call backend_check_pairs(x, h, start, neighbour, status, message)
+  end subroutine api_check_pairs
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
   subroutine api_threads(threads)

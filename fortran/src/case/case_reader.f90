@@ -8,10 +8,12 @@ module case_reader
   use parameters, only: param_def_t, parameter_table, find_parameter, allowed_text, known_groups, &
     kind_real, kind_integer, kind_string, kind_logical, kind_real_vector
   use kernel, only: kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+  use neighbour_search, only: search_direct, search_cell_list, search_position_code
+  use position_code, only: sort_auto, sort_insertion, sort_radix
   use namelist_parser, only: nml_group_t, parse_namelist_file, split_items, lower_case
   use case_type, only: case_t, material_settings_t, generator_settings_t, resolved_param_t, &
     density_summation, &
-    density_continuity, search_direct, model_ideal_gas, shape_line, shape_rectangle, shape_box, &
+    density_continuity, model_ideal_gas, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file
   implicit none
   private
@@ -154,6 +156,7 @@ contains
     case ('wendland_c2')
       case%sph%kernel = kernel_wendland_c2
     end select
+    case%sph%search%kernel = case%sph%kernel
     call get_string(context, table, 'density', text, case, error)
     if (allocated(error)) return
     select case (text)
@@ -164,7 +167,30 @@ contains
     end select
     call get_string(context, table, 'search', text, case, error)
     if (allocated(error)) return
-    case%sph%search = search_direct
+    select case (text)
+    case ('direct')
+      case%sph%search%method = search_direct
+    case ('cell_list')
+      case%sph%search%method = search_cell_list
+    case ('position_code')
+      case%sph%search%method = search_position_code
+    end select
+    call get_real(context, table, 'search_box', case%sph%search%box_factor, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'search_skin', case%sph%search%skin_factor, case, error)
+    if (allocated(error)) return
+    call get_string(context, table, 'search_sort', text, case, error)
+    if (allocated(error)) return
+    select case (text)
+    case ('auto')
+      case%sph%search%sort = sort_auto
+    case ('insertion')
+      case%sph%search%sort = sort_insertion
+    case ('radix')
+      case%sph%search%sort = sort_radix
+    end select
+    call get_logical(context, table, 'search_check', case%sph%search_check, case, error)
+    if (allocated(error)) return
     call get_real(context, table, 'h_factor', case%sph%h_factor, case, error)
     if (allocated(error)) return
     call get_real(context, table, 'alpha', case%sph%alpha, case, error)
@@ -402,6 +428,39 @@ contains
     if (allocated(error)) return
     call record(case, context, def, values=[value])
   end subroutine get_real
+
+  subroutine get_logical(context, table, name, value, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    logical, intent(out) :: value
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n
+
+    value = .false.
+    call lookup(context, table, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n == 1) then
+      select case (lower_case(trim(items(1))))
+      case ('.true.', 't', '.t.', 'true')
+        value = .true.
+      case ('.false.', 'f', '.f.', 'false')
+        value = .false.
+      case default
+        n = 0
+      end select
+    end if
+    if (n /= 1) then
+      call bad_value(context, def, raw, line, 'expected .true. or .false.', error)
+      return
+    end if
+    call record(case, context, def, values=[merge(1.0_dp, 0.0_dp, value)])
+  end subroutine get_logical
 
   !> A vector takes 1 to `dim` components; the rest stay 0.
   subroutine get_vector(context, table, name, dim, value, case, error)

@@ -3,17 +3,16 @@
 module case_type
   use kinds, only: dp
   use kernel, only: kernel_cubic_spline
+  use neighbour_search, only: search_settings_t
   implicit none
   private
   public :: case_t, run_settings_t, sph_settings_t, material_settings_t, generator_settings_t
   public :: resolved_param_t
   public :: density_summation, density_continuity
-  public :: search_direct
   public :: model_ideal_gas
   public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file
 
   integer, parameter :: density_summation = 1, density_continuity = 2
-  integer, parameter :: search_direct = 1
   integer, parameter :: model_ideal_gas = 1
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
   integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6
@@ -35,7 +34,8 @@ module case_type
     integer :: kernel = kernel_cubic_spline
     character(len=:), allocatable :: kernel_name
     integer :: density = density_summation
-    integer :: search = search_direct
+    type(search_settings_t) :: search
+    logical :: search_check = .false.   !< compare every pair list with direct search
     real(dp) :: h_factor = 1.5_dp
     real(dp) :: alpha = 1.0_dp
     real(dp) :: beta = 1.0_dp

@@ -97,8 +97,18 @@ contains
       entry('sph', 'density', kind_string, '-', 'summation', &
             'density by kernel summation (Eq. 15) or the continuity equation (Eq. 14)', &
             choices='summation|continuity'), &
-      entry('sph', 'search', kind_string, '-', 'direct', 'neighbour search method', &
-            choices='direct'), &
+      entry('sph', 'search', kind_string, '-', 'direct', &
+            'neighbour search: all pairs, cell-linked list, or the position code of the thesis', &
+            choices='direct|cell_list|position_code'), &
+      entry('sph', 'search_box', kind_real, 'h', '1.5', &
+            'position code: box side in units of the largest h (thesis: 1.5)', gt=0.0_dp, le=100.0_dp), &
+      entry('sph', 'search_skin', kind_real, 'h', '0.3', &
+            'position code: expansion h_t of the territory in units of the largest h', gt=0.0_dp, le=10.0_dp), &
+      entry('sph', 'search_sort', kind_string, '-', 'auto', &
+            'position code: re-sort by insertion, radix, or insertion falling back to radix', &
+            choices='auto|insertion|radix'), &
+      entry('sph', 'search_check', kind_logical, '-', '.false.', &
+            'compare every pair list with direct search and stop on any difference (slow; for testing)'), &
       entry('sph', 'h_factor', kind_real, '-', '1.5', &
             'smoothing length / particle spacing, for generators that do not set h', gt=0.0_dp, le=10.0_dp), &
       entry('sph', 'alpha', kind_real, '-', '1', 'Monaghan artificial viscosity: linear term', ge=0.0_dp), &

@@ -30,9 +30,12 @@ module h5part_writer
     real(dp) :: time = 0.0_dp
     integer :: threads = 1
     real(dp) :: wall(6) = 0.0_dp   !< search, density, forces, update, output, total
+    integer :: counters(3) = 0     !< global searches, insertion sorts, radix sorts
   end type run_record_t
 
   character(len=*), parameter :: code_version = 'pysph-fortran 0.1.0'
+  character(len=*), parameter :: counter_names(3) = [character(len=24) :: 'search_global', &
+    'search_insertion_sorts', 'search_radix_sorts']
   character(len=*), parameter :: wall_names(6) = [character(len=12) :: 'wall_search', 'wall_density', &
     'wall_forces', 'wall_update', 'wall_output', 'wall_total']
 
@@ -150,6 +153,9 @@ contains
     if (status == 0) call write_integer_attribute(file%run_id, 'threads', record%threads, status)
     do k = 1, size(wall_names)
       if (status == 0) call write_real_attribute(file%run_id, trim(wall_names(k)), [record%wall(k)], status)
+    end do
+    do k = 1, size(counter_names)
+      if (status == 0) call write_integer_attribute(file%run_id, trim(counter_names(k)), record%counters(k), status)
     end do
     if (status == 0) call h5fflush_f(file%file_id, H5F_SCOPE_GLOBAL_F, status)
     if (status /= 0) call fatal_error(error, status_io_error, "cannot write the run record to '" // &

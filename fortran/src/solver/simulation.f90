@@ -7,10 +7,10 @@ module simulation
   use strings, only: to_text
   use case_type, only: case_t, density_summation, density_continuity
   use case_reader, only: read_case
-  use particles, only: particles_t
+  use particles, only: particles_t, reorder_particles
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
-  use neighbour_search, only: find_pairs
+  use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
   use density, only: summation_density, continuity_rate
   use material_models, only: update_material_state
   use forces, only: momentum_and_energy, xsph_velocity
@@ -31,6 +31,8 @@ module simulation
     type(case_t) :: case
     type(particles_t) :: p
     type(pair_list_t) :: pairs
+    type(search_state_t) :: search
+    integer, allocatable :: order(:)   !< new particle order from the last global search
     type(h5part_file_t) :: output
     logical :: has_output = .false.
     real(dp) :: time = 0.0_dp
@@ -88,7 +90,7 @@ contains
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
     integer(i8) :: t0
-    logical :: continuity
+    logical :: continuity, reorder
     character(len=:), allocatable :: report
 
     if (sim%synchronised) return
@@ -96,8 +98,19 @@ contains
     t0 = clock()
     call predict(sim%p, sim%dt_previous, continuity)
     call add_time(sim, phase_update, t0)
-    call find_pairs(sim%case%sph%search, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%pairs)
+    call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
+      sim%order, reorder)
+    if (reorder) call reorder_particles(sim%p, sim%order)
+    call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
     call add_time(sim, phase_search, t0)
+    if (sim%case%sph%search_check) then
+      report = compare_with_direct(sim%pairs, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%p%id)
+      if (len(report) > 0) then
+        call fatal_error(error, status_run_failure, 'search check failed at step ' // to_text(sim%step) // &
+          ': ' // report)
+        return
+      end if
+    end if
     select case (sim%case%sph%density)
     case (density_summation)
       call summation_density(sim%pairs, sim%p%mass, sim%p%h, sim%case%sph%kernel, sim%p%dim, sim%p%rho)
@@ -279,9 +292,9 @@ contains
       call simulation_field(sim, trim(real_names(k)), real_fields(:, k), error)
       if (allocated(error)) return
     end do
-    int_fields(:, 1) = sim%p%id
-    int_fields(:, 2) = sim%p%ptype
-    int_fields(:, 3) = sim%case%materials(sim%p%material)%id
+    int_fields(sim%p%id, 1) = sim%p%id
+    int_fields(sim%p%id, 2) = sim%p%ptype
+    int_fields(sim%p%id, 3) = sim%case%materials(sim%p%material)%id
     call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error)
     if (allocated(error)) return
     call write_run_record(sim, error)
@@ -307,6 +320,7 @@ contains
     !$ record%threads = omp_get_max_threads()
     sim%wall(phase_total) = seconds_since(sim%clock_start)
     record%wall = sim%wall
+    record%counters = [sim%search%global_searches, sim%search%insertion_sorts, sim%search%radix_sorts]
     call h5part_write_run(sim%output, record, error)
   end subroutine write_run_record
 
@@ -320,7 +334,7 @@ contains
     names = [position(1:dim), velocity(1:dim), [character(len=8) :: 'rho', 'p', 'e', 'h', 'mass', 'c']]
   end function field_names
 
-  !> One field of the synchronised state, in particle-id order, as reals.
+  !> One field of the synchronised state, in particle-id order (ids are 1..n), as reals.
   subroutine simulation_field(sim, name, values, error)
     type(simulation_t), intent(in) :: sim
     character(len=*), intent(in) :: name
@@ -349,27 +363,27 @@ contains
     end if
     select case (name)
     case ('x', 'y', 'z')
-      values = sim%p%x(component, :)
+      values(sim%p%id) = sim%p%x(component, :)
     case ('vx', 'vy', 'vz')
-      values = sim%p%v(component, :)
+      values(sim%p%id) = sim%p%v(component, :)
     case ('rho')
-      values = sim%p%rho
+      values(sim%p%id) = sim%p%rho
     case ('p')
-      values = sim%p%p
+      values(sim%p%id) = sim%p%p
     case ('e')
-      values = sim%p%e
+      values(sim%p%id) = sim%p%e
     case ('h')
-      values = sim%p%h
+      values(sim%p%id) = sim%p%h
     case ('mass')
-      values = sim%p%mass
+      values(sim%p%id) = sim%p%mass
     case ('c')
-      values = sim%p%c
+      values(sim%p%id) = sim%p%c
     case ('id')
-      values = real(sim%p%id, dp)
+      values(sim%p%id) = real(sim%p%id, dp)
     case ('type')
-      values = real(sim%p%ptype, dp)
+      values(sim%p%id) = real(sim%p%ptype, dp)
     case ('material')
-      values = real(sim%case%materials(sim%p%material)%id, dp)
+      values(sim%p%id) = real(sim%case%materials(sim%p%material)%id, dp)
     case default
       call fatal_error(error, status_case_error, "unknown field '" // name // "'; fields: x y z vx vy vz " // &
         "rho p e h mass c id type material")

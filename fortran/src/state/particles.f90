@@ -4,7 +4,7 @@ module particles
   use kinds, only: dp
   implicit none
   private
-  public :: particles_t, allocate_particles
+  public :: particles_t, allocate_particles, reorder_particles
   public :: type_real, type_virtual
 
   integer, parameter :: type_real = 1      !< an ordinary particle
@@ -44,5 +44,33 @@ contains
     p%id = 0; p%ptype = type_real; p%material = 1
     p%stress = 0.0_dp; p%history = 0.0_dp
   end subroutine allocate_particles
+
+  !> Put old particle order(k) in place k, for every field (neighbours close in memory after a
+  !> position-code sort). Ids travel with their particles, so output stays in id order.
+  subroutine reorder_particles(p, order)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: order(:)
+
+    p%x = p%x(:, order)
+    p%v = p%v(:, order)
+    p%v_half = p%v_half(:, order)
+    p%a = p%a(:, order)
+    p%x_dot = p%x_dot(:, order)
+    p%mass = p%mass(order)
+    p%rho = p%rho(order)
+    p%p = p%p(order)
+    p%e = p%e(order)
+    p%h = p%h(order)
+    p%c = p%c(order)
+    p%e_half = p%e_half(order)
+    p%rho_half = p%rho_half(order)
+    p%de = p%de(order)
+    p%drho = p%drho(order)
+    p%id = p%id(order)
+    p%ptype = p%ptype(order)
+    p%material = p%material(order)
+    if (size(p%stress, 1) > 0) p%stress = p%stress(:, order)
+    if (size(p%history, 1) > 0) p%history = p%history(:, order)
+  end subroutine reorder_particles
 
 end module particles

@@ -1,0 +1,150 @@
+!> Cell-linked-list neighbour search (the Liu & Liu `link_list`, with cells sized to the
+!> largest support and the grid laid over the particles' bounding box at every call instead of
+!> a fixed global box). Particles are bucketed by a counting sort over cells; each particle
+!> scans the 3^d cells around its own.
+module cell_list
+  use kinds, only: dp, i8
+  use pair_list, only: pair_list_t
+  implicit none
+  private
+  public :: find_pairs_cell_list
+
+  !> Cells are never more than this many per particle: a sparse domain gets bigger cells.
+  integer, parameter :: cells_per_particle = 4
+
+contains
+
+  subroutine find_pairs_cell_list(x, h, kappa, pairs)
+    real(dp), intent(in) :: x(:, :), h(:), kappa
+    type(pair_list_t), intent(inout) :: pairs
+    integer :: n, dim, i, d, pass, c, count
+    real(dp) :: origin(3), upper(3), side
+    integer(i8) :: cells(3), total_cells, limit
+    integer, allocatable :: cell_of(:), cell_start(:), members(:), counts(:), fill(:)
+
+    n = size(x, 2)
+    dim = size(x, 1)
+    pairs%n = n
+    if (allocated(pairs%start)) deallocate (pairs%start)
+    allocate (pairs%start(n + 1), counts(n))
+    pairs%start = 1
+    pairs%n_entries = 0
+    if (n == 0) return
+
+    origin = 0.0_dp
+    upper = 0.0_dp
+    origin(1:dim) = minval(x, dim=2)
+    upper(1:dim) = maxval(x, dim=2)
+    side = kappa * maxval(h)
+    limit = int(cells_per_particle, i8) * n + 64
+    do
+      cells = 1
+      do d = 1, dim
+        cells(d) = int((upper(d) - origin(d)) / side, i8) + 1
+      end do
+      total_cells = product(cells)
+      if (total_cells <= limit) exit
+      side = side * 1.5_dp
+    end do
+
+    ! Counting sort of particles by cell.
+    allocate (cell_of(n), cell_start(total_cells + 1), members(n), fill(total_cells))
+    cell_start = 0
+    do i = 1, n
+      cell_of(i) = cell_number(x(1:dim, i), origin, side, cells, dim)
+      cell_start(cell_of(i) + 1) = cell_start(cell_of(i) + 1) + 1
+    end do
+    cell_start(1) = 1
+    do c = 1, int(total_cells)
+      cell_start(c + 1) = cell_start(c + 1) + cell_start(c)
+    end do
+    fill = cell_start(1:total_cells)
+    do i = 1, n
+      members(fill(cell_of(i))) = i
+      fill(cell_of(i)) = fill(cell_of(i)) + 1
+    end do
+
+    do pass = 1, 2
+      !$omp parallel do default(none) shared(x, h, kappa, origin, side, cells, dim, cell_start, members, &
+      !$omp counts, pairs, n, pass) private(i, count) schedule(dynamic, 256)
+      do i = 1, n
+        if (pass == 1) then
+          call scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, count)
+          counts(i) = count
+        else
+          call scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, count, &
+            pairs%neighbour(pairs%start(i):))
+        end if
+      end do
+      !$omp end parallel do
+      if (pass == 1) then
+        pairs%start(1) = 1
+        do i = 1, n
+          pairs%start(i + 1) = pairs%start(i) + counts(i)
+        end do
+        pairs%n_entries = pairs%start(n + 1) - 1
+        if (allocated(pairs%neighbour)) then
+          if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
+            deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
+        end if
+        if (.not. allocated(pairs%neighbour)) then
+          count = max(pairs%n_entries + pairs%n_entries / 8, 1)
+          allocate (pairs%neighbour(count), pairs%w(count), pairs%dwdx(dim, count))
+        end if
+      end if
+    end do
+  end subroutine find_pairs_cell_list
+
+  !> Cell number, 1-based, of a position.
+  pure integer function cell_number(position, origin, side, cells, dim) result(c)
+    real(dp), intent(in) :: position(:), origin(3), side
+    integer(i8), intent(in) :: cells(3)
+    integer, intent(in) :: dim
+    integer(i8) :: b(3)
+    integer :: d
+
+    b = 0
+    do d = 1, dim
+      b(d) = min(int((position(d) - origin(d)) / side, i8), cells(d) - 1)
+    end do
+    c = int(1 + b(1) + cells(1) * (b(2) + cells(2) * b(3)))
+  end function cell_number
+
+  subroutine scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, count, found)
+    integer, intent(in) :: i, dim
+    real(dp), intent(in) :: x(:, :), h(:), kappa, origin(3), side
+    integer(i8), intent(in) :: cells(3)
+    integer, intent(in) :: cell_start(:), members(:)
+    integer, intent(out) :: count
+    integer, intent(inout), optional :: found(:)
+    integer(i8) :: b(3), lo(3), hi(3), bx, by, bz
+    integer :: c, k, j, d
+    real(dp) :: reach, r2
+
+    b = 0
+    do d = 1, dim
+      b(d) = min(int((x(d, i) - origin(d)) / side, i8), cells(d) - 1)
+    end do
+    lo = max(b - 1, 0_i8)
+    hi = min(b + 1, cells - 1)
+    count = 0
+    do bz = lo(3), hi(3)
+      do by = lo(2), hi(2)
+        do bx = lo(1), hi(1)
+          c = int(1 + bx + cells(1) * (by + cells(2) * bz))
+          do k = cell_start(c), cell_start(c + 1) - 1
+            j = members(k)
+            if (j == i) cycle
+            reach = kappa * 0.5_dp * (h(i) + h(j))
+            r2 = sum((x(1:dim, i) - x(1:dim, j))**2)
+            if (r2 < reach * reach) then
+              count = count + 1
+              if (present(found)) found(count) = j
+            end if
+          end do
+        end do
+      end do
+    end do
+  end subroutine scan_cells
+
+end module cell_list

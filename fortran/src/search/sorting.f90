@@ -1,0 +1,89 @@
+!> Sorting 64-bit keys with their permutation, for the position-code search.
+!> - Straight insertion (the thesis's choice): close to O(N) on nearly sorted keys, which is
+!>   what a re-sort after a few time steps sees; O(N^2) when many particles changed boxes.
+!> - LSD radix sort, 11 bits a pass, only over the bits the keys use: O(N) whatever the order.
+!> Both are stable, so equal keys keep their previous order and the result is deterministic.
+module sorting
+  use kinds, only: i8
+  implicit none
+  private
+  public :: insertion_sort, radix_sort
+
+contains
+
+  !> Sort keys ascending, applying the same moves to order (order(k) = original index).
+  !> With `budget`, give up once more than `budget` elements have been shifted (completed is
+  !> then false and the keys are partly sorted): the caller falls back to radix_sort.
+  subroutine insertion_sort(keys, order, budget, completed)
+    integer(i8), intent(inout) :: keys(:)
+    integer, intent(inout) :: order(:)
+    integer(i8), intent(in), optional :: budget
+    logical, intent(out), optional :: completed
+    integer :: i, j, moving_index
+    integer(i8) :: moving_key, shifted
+
+    shifted = 0
+    if (present(completed)) completed = .true.
+    do i = 2, size(keys)
+      if (present(budget)) then
+        if (shifted > budget) then
+          if (present(completed)) completed = .false.
+          return
+        end if
+      end if
+      moving_key = keys(i)
+      if (keys(i - 1) <= moving_key) cycle
+      moving_index = order(i)
+      j = i - 1
+      do while (j >= 1)
+        if (keys(j) <= moving_key) exit
+        keys(j + 1) = keys(j)
+        order(j + 1) = order(j)
+        j = j - 1
+      end do
+      keys(j + 1) = moving_key
+      order(j + 1) = moving_index
+      shifted = shifted + (i - 1 - j)
+    end do
+  end subroutine insertion_sort
+
+  subroutine radix_sort(keys, order)
+    integer(i8), intent(inout) :: keys(:)
+    integer, intent(inout) :: order(:)
+    integer, parameter :: bits = 11, buckets = 2**bits
+    integer(i8), allocatable :: keys_tmp(:)
+    integer, allocatable :: order_tmp(:), counts(:)
+    integer(i8) :: largest
+    integer :: shift, k, bucket, n, total, c
+
+    n = size(keys)
+    if (n < 2) return
+    largest = maxval(keys)
+    allocate (keys_tmp(n), order_tmp(n), counts(0:buckets - 1))
+    shift = 0
+    do while (shift < 63 .and. shiftr(largest, shift) > 0_i8)
+      counts = 0
+      do k = 1, n
+        bucket = int(iand(shiftr(keys(k), shift), int(buckets - 1, i8)))
+        counts(bucket) = counts(bucket) + 1
+      end do
+      total = 0
+      do bucket = 0, buckets - 1
+        c = counts(bucket)
+        counts(bucket) = total
+        total = total + c
+      end do
+      do k = 1, n
+        bucket = int(iand(shiftr(keys(k), shift), int(buckets - 1, i8)))
+        counts(bucket) = counts(bucket) + 1
+        keys_tmp(counts(bucket)) = keys(k)
+        order_tmp(counts(bucket)) = order(k)
+      end do
+      keys = keys_tmp
+      order = order_tmp
+      shift = shift + bits
+    end do
+  end subroutine radix_sort
+
+
+end module sorting
