@@ -9,15 +9,17 @@ module api_backend
   use case_type, only: case_t
   use case_reader, only: read_case
   use parameters, only: describe_parameters
-  use kernel, only: kernel_w_dwdr, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+  use kernel, only: kernel_w_dwdr, kernel_support, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
   use neighbour_search, only: search_state_t, search_settings_t, search_prepare, search_pairs, &
     compare_with_direct, search_direct, search_cell_list, search_position_code
-  use position_code, only: sort_auto, sort_insertion, sort_radix
+  use position_code, only: sort_auto, sort_insertion, sort_radix, candidates_to_pairs
+  use kinds, only: i8
   use pair_list, only: pair_list_t
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
+  public :: backend_time_search
 
   integer, parameter :: message_length = 2048
 
@@ -249,6 +251,86 @@ contains
     end do
     start(n + 1) = next
   end subroutine backend_find_pairs
+
+  !> Time one search method on fixed points: `full` is a complete search from scratch (for the
+  !> position code: codes, sort, reordering, candidates and the local search), `local` the
+  !> local search alone (the per-step cost between global searches; = full for the others).
+  !> Best of `repeats`, wall seconds; n_pairs counts each pair once.
+  subroutine backend_time_search(method, sort, box_factor, skin_factor, x, h, repeats, full, local, &
+      n_pairs, n_candidates, status)
+    character(len=*), intent(in) :: method, sort
+    real(dp), intent(in) :: box_factor, skin_factor, x(:, :), h(:)
+    integer, intent(in) :: repeats
+    real(dp), intent(out) :: full, local
+    integer(i8), intent(out) :: n_pairs, n_candidates
+    integer, intent(out) :: status
+    type(search_settings_t) :: settings
+    type(search_state_t) :: state
+    type(pair_list_t) :: pairs
+    real(dp), allocatable :: xs(:, :), hs(:), v(:, :)
+    integer, allocatable :: order(:)
+    logical :: reorder
+    integer :: r
+    integer(i8) :: t0, t1, rate
+
+    status = status_ok
+    full = huge(1.0_dp)
+    local = huge(1.0_dp)
+    n_pairs = 0
+    n_candidates = 0
+    select case (method)
+    case ('direct')
+      settings%method = search_direct
+    case ('cell_list')
+      settings%method = search_cell_list
+    case ('position_code')
+      settings%method = search_position_code
+    case default
+      status = status_case_error
+      return
+    end select
+    select case (sort)
+    case ('insertion')
+      settings%sort = sort_insertion
+    case ('radix')
+      settings%sort = sort_radix
+    case default
+      settings%sort = sort_auto
+    end select
+    settings%kernel = kernel_cubic_spline
+    settings%box_factor = box_factor
+    settings%skin_factor = skin_factor
+    allocate (v(size(x, 1), size(x, 2)))
+    v = 0.0_dp
+    do r = 1, max(repeats, 1)
+      xs = x
+      hs = h
+      state%valid = .false.
+      state%sorted_before = .false.
+      call system_clock(t0, rate)
+      call search_prepare(state, settings, xs, hs, v, 0.0_dp, order, reorder)
+      if (reorder) then
+        xs = xs(:, order)
+        hs = hs(order)
+      end if
+      call search_pairs(state, settings, xs, hs, pairs, kernel_values=.false.)
+      call system_clock(t1)
+      full = min(full, real(t1 - t0, dp) / real(rate, dp))
+    end do
+    n_pairs = pairs%n_entries / 2
+    if (settings%method == search_position_code) then
+      n_candidates = state%candidate_start(size(x, 2) + 1) - 1
+      do r = 1, max(repeats, 1)
+        call system_clock(t0, rate)
+        call candidates_to_pairs(xs, hs, kernel_support(kernel_cubic_spline), state%candidate_start, &
+          state%candidates, pairs)
+        call system_clock(t1)
+        local = min(local, real(t1 - t0, dp) / real(rate, dp))
+      end do
+    else
+      local = full
+    end if
+  end subroutine backend_time_search
 
   subroutine backend_check_pairs(x, h, start, neighbour, status, message)
     real(dp), intent(in) :: x(:, :), h(:)

@@ -3,14 +3,15 @@
 !> This file is what f2py reads, so it only forwards to api_backend (f2py cannot parse derived
 !> types, pointers or allocatable characters).
 module pysph_api
-  use kinds, only: dp
+  use kinds, only: dp, i8
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
-    backend_check_pairs
+    backend_check_pairs, backend_time_search
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
+  public :: api_time_search
 
 contains
 
@@ -130,6 +131,23 @@ contains
     character(len=2048), intent(out) :: message
     call backend_check_pairs(x, h, start, neighbour, status, message)
   end subroutine api_check_pairs
+
+  !> Time a search method on fixed points (for bench/search.py): best of `repeats` wall seconds
+  !> for a full search and for the local search alone; pairs counted once.
+  subroutine api_time_search(method, sort, box_factor, skin_factor, dim, n, x, h, repeats, full, local, &
+      n_pairs, n_candidates, status)
+    character(len=*), intent(in) :: method, sort
+    real(dp), intent(in) :: box_factor, skin_factor
+    integer, intent(in) :: dim, n, repeats
+    real(dp), intent(in) :: x(dim, n), h(n)
+    real(dp), intent(out) :: full, local, n_pairs, n_candidates
+    integer, intent(out) :: status
+    integer(i8) :: pairs_found, candidates_found
+    call backend_time_search(method, sort, box_factor, skin_factor, x, h, repeats, full, local, &
+      pairs_found, candidates_found, status)
+    n_pairs = real(pairs_found, dp)
+    n_candidates = real(candidates_found, dp)
+  end subroutine api_time_search
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
   subroutine api_threads(threads)

@@ -10,10 +10,11 @@ module direct_search
 
 contains
 
-  subroutine find_pairs_direct(x, h, kernel_id, pairs)
+  subroutine find_pairs_direct(x, h, kernel_id, pairs, kernel_values)
     real(dp), intent(in) :: x(:, :), h(:)
     integer, intent(in) :: kernel_id
     type(pair_list_t), intent(inout) :: pairs
+    logical, intent(in), optional :: kernel_values
     integer :: n, dim, i, j, k, count
     real(dp) :: kappa, r2, reach
     integer, allocatable :: counts(:)
@@ -68,6 +69,9 @@ contains
     end do
     !$omp end parallel do
 
+    if (present(kernel_values)) then
+      if (.not. kernel_values) return
+    end if
     call fill_kernel_values(x, h, kernel_id, pairs)
   end subroutine find_pairs_direct
 

@@ -90,12 +90,14 @@ contains
     reorder = .true.
   end subroutine search_prepare
 
-  !> The pair list of the current positions, with kernel values and gradients.
-  subroutine search_pairs(state, settings, x, h, pairs)
+  !> The pair list of the current positions, with kernel values and gradients (unless
+  !> `kernel_values` is false: benchmarks time the search alone).
+  subroutine search_pairs(state, settings, x, h, pairs, kernel_values)
     type(search_state_t), intent(inout) :: state
     type(search_settings_t), intent(in) :: settings
     real(dp), intent(in) :: x(:, :), h(:)
     type(pair_list_t), intent(inout) :: pairs
+    logical, intent(in), optional :: kernel_values
     real(dp) :: kappa
 
     kappa = kernel_support(settings%kernel)
@@ -113,9 +115,12 @@ contains
       end if
       call candidates_to_pairs(x, h, kappa, state%candidate_start, state%candidates, pairs)
     case default
-      call find_pairs_direct(x, h, settings%kernel, pairs)
+      call find_pairs_direct(x, h, settings%kernel, pairs, kernel_values)
       return
     end select
+    if (present(kernel_values)) then
+      if (.not. kernel_values) return
+    end if
     call fill_kernel_values(x, h, settings%kernel, pairs)
   end subroutine search_pairs
 
