@@ -4,7 +4,7 @@
 !> scans the 3^d cells around its own.
 module cell_list
   use kinds, only: dp, i8
-  use pair_list, only: pair_list_t
+  use pair_list, only: pair_list_t, grow
   implicit none
   private
   public :: find_pairs_cell_list
@@ -15,9 +15,11 @@ module cell_list
 contains
 
   subroutine find_pairs_cell_list(x, h, kappa, pairs)
+    !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads
     real(dp), intent(in) :: x(:, :), h(:), kappa
     type(pair_list_t), intent(inout) :: pairs
-    integer :: n, dim, i, d, pass, c, count
+    integer :: n, dim, i, d, c, count, k, thread, threads, first, last, used
+    integer, allocatable :: buffer(:)
     real(dp) :: origin(3), upper(3), side
     integer(i8) :: cells(3), total_cells, limit
     integer, allocatable :: cell_of(:), cell_start(:), members(:), counts(:), fill(:)
@@ -64,35 +66,40 @@ contains
       fill(cell_of(i)) = fill(cell_of(i)) + 1
     end do
 
-    do pass = 1, 2
-      !$omp parallel do default(none) shared(x, h, kappa, origin, side, cells, dim, cell_start, members, &
-      !$omp counts, pairs, n, pass) private(i, count) schedule(dynamic, 256)
-      do i = 1, n
-        if (pass == 1) then
-          call scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, count)
-          counts(i) = count
-        else
-          call scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, count, &
-            pairs%neighbour(pairs%start(i):))
-        end if
-      end do
-      !$omp end parallel do
-      if (pass == 1) then
-        pairs%start(1) = 1
-        do i = 1, n
-          pairs%start(i + 1) = pairs%start(i) + counts(i)
-        end do
-        pairs%n_entries = pairs%start(n + 1) - 1
-        if (allocated(pairs%neighbour)) then
-          if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
-            deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
-        end if
-        if (.not. allocated(pairs%neighbour)) then
-          count = max(pairs%n_entries + pairs%n_entries / 8, 1)
-          allocate (pairs%neighbour(count), pairs%w(count), pairs%dwdx(dim, count))
-        end if
-      end if
+    ! One pass: each thread scans a contiguous range of particles into its own buffer; rows are
+    ! then copied into place, so the list is the same for any thread count.
+    !$omp parallel default(none) shared(x, h, kappa, origin, side, cells, dim, cell_start, members, &
+    !$omp counts, pairs, n) private(thread, threads, first, last, buffer, used, i, k, count)
+    thread = 0
+    threads = 1
+    !$ thread = omp_get_thread_num()
+    !$ threads = omp_get_num_threads()
+    first = 1 + int((int(n, i8) * thread) / threads)
+    last = int((int(n, i8) * (thread + 1)) / threads)
+    allocate (buffer(1024))
+    used = 0
+    do i = first, last
+      call scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, buffer, used, count)
+      counts(i) = count
     end do
+    !$omp barrier
+    !$omp single
+    pairs%start(1) = 1
+    do i = 1, n
+      pairs%start(i + 1) = pairs%start(i) + counts(i)
+    end do
+    pairs%n_entries = pairs%start(n + 1) - 1
+    if (allocated(pairs%neighbour)) then
+      if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
+        deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
+    end if
+    if (.not. allocated(pairs%neighbour)) then
+      k = max(pairs%n_entries + pairs%n_entries / 8, 1)
+      allocate (pairs%neighbour(k), pairs%w(k), pairs%dwdx(dim, k))
+    end if
+    !$omp end single
+    if (last >= first) pairs%neighbour(pairs%start(first):pairs%start(last + 1) - 1) = buffer(1:used)
+    !$omp end parallel
   end subroutine find_pairs_cell_list
 
   !> Cell number, 1-based, of a position.
@@ -110,13 +117,14 @@ contains
     c = int(1 + b(1) + cells(1) * (b(2) + cells(2) * b(3)))
   end function cell_number
 
-  subroutine scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, count, found)
+  subroutine scan_cells(i, x, h, kappa, origin, side, cells, dim, cell_start, members, buffer, used, count)
     integer, intent(in) :: i, dim
     real(dp), intent(in) :: x(:, :), h(:), kappa, origin(3), side
     integer(i8), intent(in) :: cells(3)
     integer, intent(in) :: cell_start(:), members(:)
+    integer, allocatable, intent(inout) :: buffer(:)
+    integer, intent(inout) :: used
     integer, intent(out) :: count
-    integer, intent(inout), optional :: found(:)
     integer(i8) :: b(3), lo(3), hi(3), bx, by, bz
     integer :: c, k, j, d
     real(dp) :: reach, r2
@@ -138,13 +146,16 @@ contains
             reach = kappa * 0.5_dp * (h(i) + h(j))
             r2 = sum((x(1:dim, i) - x(1:dim, j))**2)
             if (r2 < reach * reach) then
+              if (used == size(buffer)) call grow(buffer)
+              used = used + 1
+              buffer(used) = j
               count = count + 1
-              if (present(found)) found(count) = j
             end if
           end do
         end do
       end do
     end do
   end subroutine scan_cells
+
 
 end module cell_list

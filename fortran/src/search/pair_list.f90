@@ -7,7 +7,7 @@ module pair_list
   use kinds, only: dp
   implicit none
   private
-  public :: pair_list_t
+  public :: pair_list_t, grow
 
   type :: pair_list_t
     integer :: n = 0                      !< particles
@@ -17,5 +17,17 @@ module pair_list
     real(dp), allocatable :: w(:)         !< W(r_ij, h_ij)
     real(dp), allocatable :: dwdx(:, :)   !< (dim, n_entries): grad_i W_ij
   end type pair_list_t
+
+contains
+
+  !> Double an integer buffer, keeping its contents (row buffers of the searches).
+  subroutine grow(buffer)
+    integer, allocatable, intent(inout) :: buffer(:)
+    integer, allocatable :: bigger(:)
+
+    allocate (bigger(max(2 * size(buffer), 64)))
+    bigger(1:size(buffer)) = buffer
+    call move_alloc(bigger, buffer)
+  end subroutine grow
 
 end module pair_list

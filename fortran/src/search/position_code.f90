@@ -11,7 +11,7 @@
 !> h_ij = (h_i + h_j)/2, are the pairs.
 module position_code
   use kinds, only: dp, i8
-  use pair_list, only: pair_list_t
+  use pair_list, only: pair_list_t, grow
   use sorting, only: insertion_sort, radix_sort
   implicit none
   private
@@ -114,87 +114,178 @@ contains
   end subroutine sort_codes
 
   !> Candidates of every particle: the particles within kappa h_ij + skin, found in the code
-  !> runs of the boxes that the territory meets. x and codes are in code order.
+  !> runs of the boxes that the territory meets. x and codes are in code order, so the particles
+  !> of one box are consecutive: the runs (two binary searches per row of boxes) are found once
+  !> per box and shared by its particles. Each thread fills the rows of a contiguous range of
+  !> boxes into its own buffer, so the lists are the same for any thread count.
   subroutine build_candidates(x, h, codes, grid, kappa, skin, start, candidates)
+    !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads
     real(dp), intent(in) :: x(:, :), h(:), kappa, skin
     integer(i8), intent(in) :: codes(:)
     type(code_grid_t), intent(in) :: grid
     integer, allocatable, intent(inout) :: start(:), candidates(:)
-    integer, allocatable :: counts(:)
-    integer :: n, i, pass, k, count
+    integer, allocatable :: group_start(:), buffer(:)
+    integer :: n, n_groups, i, g, thread, threads, first_group, last_group, used, k
     real(dp) :: h_max
 
     n = size(x, 2)
-    h_max = 0.0_dp
-    if (n > 0) h_max = maxval(h)
-    allocate (counts(n))
     if (allocated(start)) deallocate (start)
     allocate (start(n + 1))
+    start = 1
     if (.not. allocated(candidates)) allocate (candidates(0))
-    do pass = 1, 2
-      !$omp parallel do default(none) shared(x, h, codes, grid, kappa, skin, h_max, counts, start, &
-      !$omp candidates, n, pass) private(i, count, k) schedule(dynamic, 256)
-      do i = 1, n
-        if (pass == 1) then
-          call scan_territory(i, x, h, codes, grid, kappa, skin, h_max, count)
-          counts(i) = count
-        else
-          k = start(i)
-          call scan_territory(i, x, h, codes, grid, kappa, skin, h_max, count, candidates(k:))
-        end if
-      end do
-      !$omp end parallel do
-      if (pass == 1) then
-        start(1) = 1
-        do i = 1, n
-          start(i + 1) = start(i) + counts(i)
-        end do
-        if (size(candidates) < start(n + 1) - 1) then
-          deallocate (candidates)
-          allocate (candidates(start(n + 1) - 1 + n))   ! some room for the next global search
-        end if
+    if (n == 0) return
+    h_max = maxval(h)
+
+    ! Boxes in use: runs of equal codes.
+    n_groups = 1
+    do i = 2, n
+      if (codes(i) /= codes(i - 1)) n_groups = n_groups + 1
+    end do
+    allocate (group_start(n_groups + 1))
+    group_start(1) = 1
+    g = 1
+    do i = 2, n
+      if (codes(i) /= codes(i - 1)) then
+        g = g + 1
+        group_start(g) = i
       end if
     end do
+    group_start(n_groups + 1) = n + 1
+
+    !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, group_start, n_groups, &
+    !$omp start, candidates, n) private(thread, threads, first_group, last_group, buffer, used, g, i, k)
+    thread = 0
+    threads = 1
+    !$ thread = omp_get_thread_num()
+    !$ threads = omp_get_num_threads()
+    first_group = 1 + int((int(n_groups, i8) * thread) / threads)
+    last_group = int((int(n_groups, i8) * (thread + 1)) / threads)
+    allocate (buffer(1024))
+    used = 0
+    do g = first_group, last_group
+      call scan_box(g, group_start, x, h, codes, grid, kappa, skin, h_max, start, buffer, used)
+    end do
+    !$omp barrier
+    !$omp single
+    ! start(i) holds row lengths so far: turn them into row starts.
+    k = 1
+    do i = 1, n
+      used = start(i)
+      start(i) = k
+      k = k + used
+    end do
+    start(n + 1) = k
+    if (size(candidates) < k - 1) then
+      deallocate (candidates)
+      allocate (candidates(k - 1 + (k - 1) / 8))   ! room to grow before the next reallocation
+    end if
+    !$omp end single
+    if (last_group >= first_group) then
+      k = start(group_start(first_group))
+      used = start(group_start(last_group + 1)) - k
+      candidates(k:k + used - 1) = buffer(1:used)
+    end if
+    !$omp end parallel
   end subroutine build_candidates
 
-  !> Count (or store, when `found` is present) particle i's candidates.
-  subroutine scan_territory(i, x, h, codes, grid, kappa, skin, h_max, count, found)
-    integer, intent(in) :: i
+  !> Candidates of the particles of box group g, appended to buffer; start(i) = row length.
+  subroutine scan_box(g, group_start, x, h, codes, grid, kappa, skin, h_max, start, buffer, used)
+    integer, intent(in) :: g, group_start(:)
     real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max
     integer(i8), intent(in) :: codes(:)
     type(code_grid_t), intent(in) :: grid
-    integer, intent(out) :: count
-    integer, intent(inout), optional :: found(:)
-    integer :: dim, j, first, last
-    integer(i8) :: lo(3), hi(3), by, bz, key_lo, key_hi
-    real(dp) :: radius, reach, r2
+    integer, intent(inout) :: start(:)
+    integer, allocatable, intent(inout) :: buffer(:)
+    integer, intent(inout) :: used
+    integer, parameter :: max_rows = 4096
+    integer :: dim, i, j, row, n_rows, count, reach_boxes(3), first, last
+    integer(i8) :: box(3), lo(3), hi(3), plo(3), phi(3), by, bz, code_row
+    integer :: run_first(max_rows), run_last(max_rows)
+    integer(i8) :: run_y(max_rows), run_z(max_rows)
+    real(dp) :: radius, reach, r2, xi(3), hi_reach
 
     dim = grid%dim
-    ! The territory holds every j with r_ij < kappa h_ij + skin <= kappa (h_i + h_max)/2 + skin.
-    radius = kappa * 0.5_dp * (h(i) + h_max) + skin
-    lo = 0
-    hi = 0
-    lo(1:dim) = box_index(x(1:dim, i) - radius, grid)
-    hi(1:dim) = box_index(x(1:dim, i) + radius, grid)
-    count = 0
+    ! Box indices of the group, from its code.
+    box(1) = iand(codes(group_start(g)), axis_span - 1_i8)
+    box(2) = iand(shiftr(codes(group_start(g)), axis_bits), axis_span - 1_i8)
+    box(3) = shiftr(codes(group_start(g)), 2 * axis_bits)
+    ! Rows of boxes any member's territory can reach: radius kappa h_max + skin from the box.
+    radius = kappa * h_max + skin
+    reach_boxes = 0
+    reach_boxes(1:dim) = ceiling(radius / grid%box)
+    lo = max(box - reach_boxes, 0_i8)
+    hi = min(box + reach_boxes, grid%boxes - 1_i8)
+    n_rows = 0
     do bz = lo(3), hi(3)
       do by = lo(2), hi(2)
-        key_lo = lo(1) + axis_span * (by + axis_span * bz)
-        key_hi = hi(1) + axis_span * (by + axis_span * bz)
-        first = lower_bound(codes, key_lo)
-        last = lower_bound(codes, key_hi + 1_i8) - 1
-        do j = first, last
-          if (j == i) cycle
-          reach = kappa * 0.5_dp * (h(i) + h(j)) + skin
-          r2 = sum((x(1:dim, i) - x(1:dim, j))**2)
-          if (r2 < reach * reach) then
-            count = count + 1
-            if (present(found)) found(count) = j
-          end if
-        end do
+        n_rows = n_rows + 1
+        if (n_rows > max_rows) exit
+        code_row = axis_span * (by + axis_span * bz)
+        run_first(n_rows) = lower_bound(codes, lo(1) + code_row)
+        run_last(n_rows) = lower_bound(codes, hi(1) + code_row + 1_i8) - 1
+        run_y(n_rows) = by
+        run_z(n_rows) = bz
       end do
     end do
-  end subroutine scan_territory
+    n_rows = min(n_rows, max_rows)
+
+    xi = 0.0_dp
+    plo = 0
+    phi = 0
+    do i = group_start(g), group_start(g + 1) - 1
+      ! The particle's own territory, kappa (h_i + h_max)/2 + skin, in boxes.
+      radius = kappa * 0.5_dp * (h(i) + h_max) + skin
+      xi(1:dim) = x(1:dim, i)
+      plo(1:dim) = box_index(xi(1:dim) - radius, grid)
+      phi(1:dim) = box_index(xi(1:dim) + radius, grid)
+      count = used
+      do row = 1, n_rows
+        if (run_y(row) < plo(2) .or. run_y(row) > phi(2) .or. run_z(row) < plo(3) .or. run_z(row) > phi(3)) cycle
+        ! The particle's boxes are a contiguous part of the run (codes ascend with bx).
+        first = run_first(row)
+        do while (first <= run_last(row))
+          if (iand(codes(first), axis_span - 1_i8) >= plo(1)) exit
+          first = first + 1
+        end do
+        last = run_last(row)
+        do while (last >= first)
+          if (iand(codes(last), axis_span - 1_i8) <= phi(1)) exit
+          last = last - 1
+        end do
+        do while (used + (last - first + 1) > size(buffer))
+          call grow(buffer)
+        end do
+        ! Branch-free filter: store every candidate, keep it only when inside the territory.
+        hi_reach = kappa * 0.5_dp * h(i) + skin
+        select case (dim)
+        case (3)
+          do j = first, last
+            reach = hi_reach + kappa * 0.5_dp * h(j)
+            r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2 + (xi(3) - x(3, j))**2
+            buffer(used + 1) = j
+            used = used + merge(1, 0, r2 < reach * reach .and. j /= i)
+          end do
+        case (2)
+          do j = first, last
+            reach = hi_reach + kappa * 0.5_dp * h(j)
+            r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2
+            buffer(used + 1) = j
+            used = used + merge(1, 0, r2 < reach * reach .and. j /= i)
+          end do
+        case default
+          do j = first, last
+            reach = hi_reach + kappa * 0.5_dp * h(j)
+            r2 = (xi(1) - x(1, j))**2
+            buffer(used + 1) = j
+            used = used + merge(1, 0, r2 < reach * reach .and. j /= i)
+          end do
+        end select
+      end do
+      count = used - count
+      start(i) = count
+    end do
+  end subroutine scan_box
+
 
   !> First index k with codes(k) >= key (size + 1 if none).
   pure integer function lower_bound(codes, key) result(first)
