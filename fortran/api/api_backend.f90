@@ -12,14 +12,15 @@ module api_backend
   use kernel, only: kernel_w_dwdr, kernel_support, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
   use neighbour_search, only: search_state_t, search_settings_t, search_prepare, search_pairs, &
     compare_with_direct, search_direct, search_cell_list, search_position_code
-  use position_code, only: sort_auto, sort_insertion, sort_radix, candidates_to_pairs
+  use position_code, only: sort_auto, sort_insertion, sort_radix, candidates_to_pairs, code_grid_t, &
+    compute_codes, sort_codes
   use kinds, only: i8
   use pair_list, only: pair_list_t
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
-  public :: backend_time_search
+  public :: backend_time_search, backend_time_resort
 
   integer, parameter :: message_length = 2048
 
@@ -331,6 +332,44 @@ contains
       local = full
     end if
   end subroutine backend_time_search
+
+  !> Time the re-sort of a global search after motion: particles sorted by their codes at
+  !> x_before, then moved to x_after (same particle order), codes recomputed and sorted again.
+  !> used = 2 insertion, 3 radix (auto may fall back from insertion to radix).
+  subroutine backend_time_resort(sort, box_factor, x_before, x_after, h_max, seconds, used, descents)
+    character(len=*), intent(in) :: sort
+    real(dp), intent(in) :: box_factor, x_before(:, :), x_after(:, :), h_max
+    real(dp), intent(out) :: seconds
+    integer, intent(out) :: used, descents
+    type(code_grid_t) :: grid
+    integer(i8), allocatable :: codes(:)
+    integer, allocatable :: order(:)
+    real(dp), allocatable :: moved(:, :)
+    integer :: method, k
+    integer(i8) :: t0, t1, rate
+
+    allocate (codes(size(x_before, 2)), order(size(x_before, 2)))
+    call compute_codes(x_before, box_factor * h_max, grid, codes)
+    call sort_codes(codes, order, sort_radix, .false., size(x_before, 1), used)
+    moved = x_after(:, order)
+    call compute_codes(moved, box_factor * h_max, grid, codes)
+    descents = 0
+    do k = 2, size(codes)
+      if (codes(k) < codes(k - 1)) descents = descents + 1
+    end do
+    select case (sort)
+    case ('insertion')
+      method = sort_insertion
+    case ('radix')
+      method = sort_radix
+    case default
+      method = sort_auto
+    end select
+    call system_clock(t0, rate)
+    call sort_codes(codes, order, method, .true., size(x_before, 1), used)
+    call system_clock(t1)
+    seconds = real(t1 - t0, dp) / real(rate, dp)
+  end subroutine backend_time_resort
 
   subroutine backend_check_pairs(x, h, start, neighbour, status, message)
     real(dp), intent(in) :: x(:, :), h(:)

@@ -6,12 +6,12 @@ module pysph_api
   use kinds, only: dp, i8
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
-    backend_check_pairs, backend_time_search
+    backend_check_pairs, backend_time_search, backend_time_resort
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
-  public :: api_time_search
+  public :: api_time_search, api_time_resort
 
 contains
 
@@ -148,6 +148,19 @@ contains
     n_pairs = real(pairs_found, dp)
     n_candidates = real(candidates_found, dp)
   end subroutine api_time_search
+
+  !> Time the re-sort of the position codes after the particles moved from x_before to
+  !> x_after (for bench/search.py): seconds, the sort used (2 insertion, 3 radix) and how many
+  !> places the codes descend before sorting (0 = already sorted).
+  subroutine api_time_resort(sort, box_factor, dim, n, x_before, x_after, h_max, seconds, used, descents)
+    character(len=*), intent(in) :: sort
+    real(dp), intent(in) :: box_factor, h_max
+    integer, intent(in) :: dim, n
+    real(dp), intent(in) :: x_before(dim, n), x_after(dim, n)
+    real(dp), intent(out) :: seconds
+    integer, intent(out) :: used, descents
+    call backend_time_resort(sort, box_factor, x_before, x_after, h_max, seconds, used, descents)
+  end subroutine api_time_resort
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
   subroutine api_threads(threads)

@@ -79,7 +79,7 @@ contains
     end if
     if (.not. allocated(order)) allocate (order(n))
     call compute_codes(x, settings%box_factor * h_max, state%grid, state%codes)
-    call sort_codes(state%codes, order, settings%sort, state%sorted_before .and. state%valid, used)
+    call sort_codes(state%codes, order, settings%sort, state%sorted_before .and. state%valid, size(x, 1), used)
     if (used == sort_insertion) state%insertion_sorts = state%insertion_sorts + 1
     if (used == sort_radix) state%radix_sorts = state%radix_sorts + 1
     state%sorted_before = .true.

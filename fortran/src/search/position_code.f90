@@ -82,13 +82,13 @@ contains
   !> Sort codes; order(k) is the particle that goes to place k. `previous_sorted` says the
   !> particles are still in the order of the last sort, so insertion sort has nearly sorted
   !> input. `used` returns the sort that ran (sort_insertion or sort_radix).
-  subroutine sort_codes(codes, order, method, previous_sorted, used)
+  subroutine sort_codes(codes, order, method, previous_sorted, dim, used)
     integer(i8), intent(inout) :: codes(:)
     integer, intent(out) :: order(:)
-    integer, intent(in) :: method
+    integer, intent(in) :: method, dim
     logical, intent(in) :: previous_sorted
     integer, intent(out) :: used
-    integer :: k
+    integer :: k, descents
     logical :: completed
 
     order = [(k, k = 1, size(codes))]
@@ -100,13 +100,21 @@ contains
       call radix_sort(codes, order)
       used = sort_radix
     case default
-      ! Insertion sort while the keys are nearly sorted; radix once it has shifted 8 N keys.
+      ! Insertion sort moves each out-of-place key past about N^((d-1)/d) others (a box change
+      ! along the slowest axis of the code), so it beats radix only with very few descents
+      ! (measured by bench/search.py); it also gives up after 8 N moves and radix takes over.
       used = sort_radix
       if (previous_sorted) then
-        call insertion_sort(codes, order, budget=8_i8 * size(codes) + 64_i8, completed=completed)
-        if (completed) then
-          used = sort_insertion
-          return
+        descents = 0
+        do k = 2, size(codes)
+          if (codes(k) < codes(k - 1)) descents = descents + 1
+        end do
+        if (real(descents, dp) <= 2.0_dp * real(size(codes), dp)**(1.0_dp / dim)) then
+          call insertion_sort(codes, order, budget=8_i8 * size(codes) + 64_i8, completed=completed)
+          if (completed) then
+            used = sort_insertion
+            return
+          end if
         end if
       end if
       call radix_sort(codes, order)
