@@ -46,6 +46,7 @@ BAR_DIAMETER = 7.6      # mm
 BAR_LENGTH = 25.4       # mm
 
 AXIS_SPAN = 2 ** 21     # position-code bits an axis (fortran/src/search/position_code.f90)
+CFG = {"min_repeats": 1, "single_limit": 8.0}   # set by main()
 
 
 # --------------------------------------------------------------------------------------------
@@ -78,23 +79,24 @@ def position_codes(x: np.ndarray, box: float) -> np.ndarray:
     return b[0] + AXIS_SPAN * (b[1] + AXIS_SPAN * b[2])
 
 
-def resort_points(n: int, sigma: float, seed: int = SEED):
-    """Emulate the input of a re-sort: the lattice points in the code order of a previous global
-    search, then moved by a Gaussian displacement sigma (in lattice spacings). Returns the moved
-    points (in the old order) and the Spearman footrule sum |new rank - old rank| of their
-    codes, which bounds the insertion sort's shifts I: footrule/2 <= I <= footrule."""
-    x = lattice_points(n, seed)
-    h_max = H_FACTOR
-    order = np.argsort(position_codes(x, BOX_FACTOR * h_max), kind="stable")
-    x = x[:, order]
+def resort_case(n: int, sigma: float, seed: int = SEED):
+    """Input of a re-sort: x_before = the lattice points (random order), x_after = the same
+    particles moved by a Gaussian displacement of sigma lattice spacings. Also the Spearman
+    footrule sum |new rank - old rank| of the codes (old order = code order at x_before, stable,
+    as the Fortran radix sort), which bounds the insertion sort's shifts I:
+    footrule/2 <= I <= footrule."""
+    x_before = lattice_points(n, seed)
+    x_after = x_before.copy()
     if sigma > 0:
         rng = np.random.default_rng(seed + 7 * n + int(round(sigma * 1e6)))
-        x = x + sigma * rng.standard_normal(x.shape)
-    codes = position_codes(x, BOX_FACTOR * h_max)
+        x_after += sigma * rng.standard_normal(x_after.shape)
+    box = BOX_FACTOR * H_FACTOR
+    order = np.argsort(position_codes(x_before, box), kind="stable")
+    codes = position_codes(x_after[:, order], box)
     new_rank = np.empty(n, dtype=np.int64)
     new_rank[np.argsort(codes, kind="stable")] = np.arange(n)
     footrule = int(np.abs(new_rank - np.arange(n)).sum())
-    return np.asfortranarray(x), footrule
+    return np.asfortranarray(x_before), np.asfortranarray(x_after), footrule
 
 
 def taylor_bar_points(spacing: float) -> np.ndarray:
@@ -126,7 +128,7 @@ def taylor_bar_setup(n_target: int, pairs_target: int) -> dict:
     spacing, count = best
     x = taylor_bar_points(spacing)
     # Lattice distances are spacing * sqrt(k), k integer: count pairs per shell.
-    pairs = cKDTree(x.T).query_pairs(r=2.0 * 2.2 * spacing, output_type="ndarray")
+    pairs = cKDTree(x.T).query_pairs(r=2.0 * 1.8 * spacing, output_type="ndarray")
     d = np.linalg.norm(x[:, pairs[:, 0]] - x[:, pairs[:, 1]], axis=0) / spacing
     k = np.rint(d * d).astype(np.int64)
     shells, per_shell = np.unique(k, return_counts=True)
@@ -146,10 +148,6 @@ def build_points(spec: dict):
     if geometry == "lattice":
         x = lattice_points(spec["n"])
         h = np.full(x.shape[1], H_FACTOR)
-    elif geometry == "resort":
-        x, footrule = resort_points(spec["n"], spec["sigma"])
-        h = np.full(x.shape[1], H_FACTOR)
-        extra["footrule"] = footrule
     elif geometry == "taylor_bar":
         x = taylor_bar_points(spec["spacing"])
         h = np.full(x.shape[1], spec["h"])
@@ -163,6 +161,21 @@ def build_points(spec: dict):
 # --------------------------------------------------------------------------------------------
 
 def rss_mb() -> float:
+    """Peak resident set of this process in MB: VmHWM from /proc/self/status. (ru_maxrss of
+    RUSAGE_SELF is recorded too, but on Linux it also keeps the high-water mark of the memory
+    image replaced by exec, i.e. of the parent at fork time, so it is never below the parent's
+    RSS.)"""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError):
+        pass
+    return ru_maxrss_mb()
+
+
+def ru_maxrss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # Linux: kB
 
 
@@ -181,7 +194,13 @@ def worker(spec: dict) -> dict:
         out.update(seconds=best, array_bytes=8 * n,
                    copy_gb_s=8 * n / best / 1e9, read_write_gb_s=2 * 8 * n / best / 1e9)
         out["rss_peak_mb"] = rss_mb()
+        out["ru_maxrss_mb"] = ru_maxrss_mb()
         return out
+
+    if spec.get("snapshot"):
+        sys.path.insert(0, spec["snapshot"])
+    if kind == "resort":
+        return worker_resort(spec, out)
 
     x, h, extra = build_points(spec)
     out.update(extra)
@@ -203,32 +222,82 @@ def worker(spec: dict) -> dict:
             times.append(time.perf_counter() - t0)
             n_pairs = int(pairs.shape[0])
             del tree, pairs
-            if len(times) >= max_repeats or sum(times) + min(times) > budget:
+            if len(times) >= max_repeats or times[0] > spec["single_limit"] or (
+                    len(times) >= spec["min_repeats"] and sum(times) + min(times) > budget):
                 break
         out.update(full=min(times), local=min(times), n_pairs=n_pairs, n_candidates=None,
                    repeats=len(times), threads=1, status=0)
         out["rss_peak_mb"] = rss_mb()
+        out["ru_maxrss_mb"] = ru_maxrss_mb()
         return out
 
-    from pysph_fortran import _core
-    api = _core.pysph_api
-    out["threads"] = int(api.api_threads())
+    api = load_api(out)
     out["rss_before_mb"] = rss_mb()
     args = (spec["method"], spec["sort"], BOX_FACTOR, SKIN_FACTOR, x, h)
     full, local, n_pairs, n_cand, status = api.api_time_search(*args, 1)
     repeats = 1
-    if status == 0 and full * 2 < budget and max_repeats > 1:
-        r = int(max(1, min(max_repeats - 1, budget / max(full + local, 1e-6) - 1)))
+    if status == 0 and full < spec["single_limit"] and max_repeats > 1:
+        r = int(budget / max(full + local, 1e-6)) - 1
+        r = int(max(spec["min_repeats"] - 1, min(max_repeats - 1, r)))
         f2, l2, n_pairs, n_cand, status = api.api_time_search(*args, r)
         full, local = min(full, f2), min(local, l2)
         repeats += r
     out.update(full=full, local=local, n_pairs=int(n_pairs), n_candidates=int(n_cand),
                repeats=repeats, status=int(status))
     out["rss_peak_mb"] = rss_mb()
+    out["ru_maxrss_mb"] = ru_maxrss_mb()
+    return out
+
+
+def load_api(out: dict):
+    from pysph_fortran import _core
+    api = _core.pysph_api
+    out["threads"] = int(api.api_threads())
+    out["extension_file"] = _core.__file__
+    st = os.stat(_core.__file__)
+    out["extension_stamp"] = f"{st.st_mtime:.0f}-{st.st_size}"
+    return api
+
+
+def worker_resort(spec: dict, out: dict) -> dict:
+    """api_time_resort: the sort alone of a global search after the particles moved from
+    x_before to x_after (the solver's path: previous order kept, codes recomputed, sorted)."""
+    api = load_api(out)
+    x_before, x_after, _ = resort_case(spec["n"], spec["sigma"])
+    out["n"] = spec["n"]
+    out["sorts"] = {}
+    for sort in spec["sorts"]:
+        best, used, descents, repeats, t_sum = math.inf, None, None, 0, 0.0
+        while True:
+            seconds, used, descents = api.api_time_resort(sort, BOX_FACTOR, x_before, x_after,
+                                                          H_FACTOR)
+            best = min(best, seconds)
+            t_sum += seconds
+            repeats += 1
+            if repeats >= spec["max_repeats"] or seconds > spec["single_limit"] or (
+                    repeats >= spec["min_repeats"] and t_sum > spec["budget"]):
+                break
+        out["sorts"][sort] = {"seconds": best, "used": {2: "insertion", 3: "radix"}.get(int(used),
+                              int(used)), "descents": int(descents), "repeats": repeats}
+    out["rss_peak_mb"] = rss_mb()
     return out
 
 
 def run_worker(spec: dict, threads: int, timeout: float = 900.0) -> dict:
+    """Run one configuration; retry twice on a crash (the installed package may be in the middle
+    of being rebuilt by someone else)."""
+    for attempt in range(3):
+        result = run_worker_once(spec, threads, timeout)
+        if "error" not in result or result["error"].startswith("timeout"):
+            break
+        time.sleep(10)
+    result["attempts"] = attempt + 1
+    return result
+
+
+def run_worker_once(spec: dict, threads: int, timeout: float) -> dict:
+    spec = dict(spec, min_repeats=CFG["min_repeats"], single_limit=CFG["single_limit"],
+                snapshot=CFG.get("snapshot"))
     env = dict(os.environ)
     env.update(OMP_NUM_THREADS=str(threads), OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)]
@@ -251,7 +320,7 @@ def run_worker(spec: dict, threads: int, timeout: float = 900.0) -> dict:
 
 
 def kind_uses_threads(spec: dict) -> bool:
-    return spec["kind"] == "search"
+    return spec["kind"] in ("search", "resort")
 
 
 # --------------------------------------------------------------------------------------------
@@ -360,30 +429,32 @@ def lattice_part(ns, cfg) -> list:
 
 
 def resort_part(cfg, insertion_rate) -> list:
+    """Re-sort cost (api_time_resort, one thread: both sorts are serial) for each N and motion."""
     results = []
     for n in cfg["resort_n"]:
         for sigma in cfg["resort_sigma"]:
-            _, footrule = resort_points(n, sigma)
-            for sort in ("radix", "insertion"):
-                for threads in cfg["resort_threads"]:
-                    predicted = footrule / insertion_rate if sort == "insertion" else 0.0
-                    entry = {"label": f"resort {sort}", "n": n, "sigma": sigma, "sort": sort,
-                             "threads_requested": threads, "footrule": footrule}
-                    if predicted > cfg["o_n2_limit"]:
-                        entry["skipped"] = (f"footrule {footrule:.3g} shifts at most, predicted "
-                                            f"up to {predicted:.0f} s")
-                        results.append(entry)
-                        log(f"  N={n:>8} sigma={sigma:<5} {sort:<9} {threads}T skipped "
-                            f"({entry['skipped']})")
-                        continue
-                    spec = {"kind": "search", "geometry": "resort", "n": n, "sigma": sigma,
-                            "method": "position_code", "sort": sort, "budget": cfg["budget"],
-                            "max_repeats": cfg["max_repeats"]}
-                    r = run_worker(spec, threads)
-                    r.update({k: v for k, v in entry.items() if k != "footrule"})
-                    results.append(r)
-                    log(f"  N={n:>8} sigma={sigma:<5} {sort:<9} {threads}T footrule "
-                        f"{footrule:.3g}: {fmt_result(r)}")
+            _, _, footrule = resort_case(n, sigma)
+            predicted = footrule / insertion_rate
+            sorts = ["radix", "auto"]
+            if predicted <= cfg["o_n2_limit"]:
+                sorts.insert(0, "insertion")
+            spec = {"kind": "resort", "n": n, "sigma": sigma, "sorts": sorts,
+                    "budget": cfg["budget"], "max_repeats": cfg["max_repeats"]}
+            r = run_worker(spec, 1)
+            r.update(label="resort", n=n, sigma=sigma, footrule=footrule,
+                     insertion_predicted_max_s=predicted)
+            if "insertion" not in sorts:
+                r["insertion_skipped"] = (f"footrule {footrule:.3g}: up to {predicted:.0f} s "
+                                          f"predicted")
+            results.append(r)
+            if "error" in r:
+                log(f"  N={n:>8} sigma={sigma:<7} ERROR {r['error'].splitlines()[-1]}")
+                continue
+            parts = [f"{k} {v['seconds'] * 1e3:.3g} ms" + (f" (used {v['used']})" if k == "auto" else "")
+                     for k, v in r["sorts"].items()]
+            desc = next(iter(r["sorts"].values()))["descents"]
+            log(f"  N={n:>8} sigma={sigma:<7} descents {desc:>8} footrule {footrule:.3g}: "
+                + ", ".join(parts) + ("" if "insertion" in sorts else ", insertion skipped"))
     return results
 
 
@@ -399,7 +470,7 @@ def table2_part(cfg) -> list:
                    runs=[])
         for label, method, sort in (("direct", "direct", "auto"), ("cell_list", "cell_list", "auto"),
                                     ("position_code radix", "position_code", "radix")):
-            for threads in (1, 2):
+            for threads in cfg["table2_threads"]:
                 spec = {"kind": "search", "geometry": "taylor_bar", "spacing": setup["spacing_mm"],
                         "h": setup["h_mm"], "method": method, "sort": sort,
                         "budget": cfg["budget"], "max_repeats": cfg["max_repeats"]}
@@ -478,7 +549,7 @@ def targets(lattice, table2, n_b, n_c):
                        "pass": ours is not None and ours >= row["thesis_ratio"]})
     verdicts["a_table2_ratio_ge_thesis"] = {
         "rule": "at every N of Table 2, direct/position-code full-search ratio (1 thread) >= thesis",
-        "checks": checks, "pass": bool(checks) and all(c["pass"] for c in checks)}
+        "checks": checks, "pass": all(c["pass"] for c in checks) if checks else None}
     # (b) N = n_b, one thread.
     p = find(lattice, "position_code radix", 1, n_b)
     c = find(lattice, "cell_list", 1, n_b)
@@ -595,36 +666,37 @@ def plot(data, out_dir: Path):
     resort = data["resort"]
     groups = []
     for r in resort:
-        key = (r["n"], r["sigma"])
-        if key not in groups:
-            groups.append(key)
-    width = 0.2
-    combos = [("radix", 1), ("insertion", 1), ("radix", 2), ("insertion", 2)]
-    colors = {"radix": "tab:green", "insertion": "tab:olive"}
-    for j, (sort, threads) in enumerate(combos):
-        xs, ys = [], []
+        if (r["n"], r["sigma"]) not in groups:
+            groups.append((r["n"], r["sigma"]))
+    width = 0.38
+    for j, threads in enumerate(sorted({r["threads_requested"] for r in resort})):
         for gi, (n, sigma) in enumerate(groups):
-            r = find(resort, f"resort {sort}", threads, n, sigma=sigma)
-            if r:
-                xs.append(gi + (j - 1.5) * width)
-                ys.append(r["full"])
-        if xs:
-            ax_r.bar(xs, ys, width, color=colors[sort], alpha=1.0 if threads == 1 else 0.55,
-                     hatch=None if threads == 1 else "//",
-                     label=f"sort {sort}, {threads} thread{'s' if threads > 1 else ''}")
-    for gi, (n, sigma) in enumerate(groups):
-        for j, (sort, threads) in enumerate(combos):
-            rr = [r for r in resort if r["n"] == n and r["sigma"] == sigma and r.get("sort") == sort
-                  and r.get("threads_requested") == threads and "skipped" in r]
-            if rr:
-                ax_r.text(gi + (j - 1.5) * width, 0.0, "skip", rotation=90, ha="center",
-                          va="bottom", fontsize=7)
+            xpos = gi + (j - 0.5) * width
+            radix = find(resort, "resort radix", threads, n, sigma=sigma)
+            ins = find(resort, "resort insertion", threads, n, sigma=sigma)
+            if radix and ins:
+                ratio = ins["full"] / radix["full"]
+                ax_r.bar(xpos, ratio, width, color="tab:olive" if threads == 1 else "khaki",
+                         edgecolor="k", label=f"{threads} thread{'s' if threads > 1 else ''}"
+                         if gi == 0 or not ax_r.get_legend_handles_labels()[1].count(
+                             f"{threads} thread{'s' if threads > 1 else ''}") else None)
+                ax_r.text(xpos, ratio, f"{radix['full'] * 1e3:.3g} ms", rotation=90, ha="center",
+                          va="bottom", fontsize=6)
+            elif radix:
+                ax_r.text(xpos, 1.0, "insertion\nskipped", rotation=90, ha="center", va="bottom",
+                          fontsize=6)
+    ax_r.axhline(1.0, color="gray", lw=0.8)
     ax_r.set_xticks(range(len(groups)))
-    ax_r.set_xticklabels([f"N={n:.0e}\nσ={s}" for n, s in groups], fontsize=8)
-    ax_r.set_yscale("log")
-    ax_r.set_ylabel("full search from the previous code order (s)")
-    ax_r.set_title("Re-sort emulation: code-ordered points moved by Gaussian σ (spacings)")
-    ax_r.legend(fontsize=7)
+    ax_r.set_xticklabels([f"N={n:.0e}\nσ={s}" for n, s in groups], fontsize=7)
+    ax_r.set_ylim(bottom=0)
+    ax_r.set_ylabel("full search time, sort insertion / sort radix")
+    ax_r.set_title("Re-sort emulation (previous code order, moved by σ spacings)\n"
+                   "label: radix full-search time", fontsize=10)
+    handles, labels = ax_r.get_legend_handles_labels()
+    seen = {}
+    for hnd, lab in zip(handles, labels):
+        seen.setdefault(lab, hnd)
+    ax_r.legend(seen.values(), seen.keys(), fontsize=7)
     ax_r.grid(True, axis="y", which="both", alpha=0.3)
     fig.suptitle(f"Neighbour search, {data['machine'].get('cpu_model', '?')}, "
                  f"nproc {data['machine'].get('nproc')}" + ("  [QUICK]" if data["quick"] else ""))
@@ -683,15 +755,17 @@ def main(argv=None) -> int:
         return 0
 
     quick = args.quick
+    global CFG
     if quick:
         cfg = {"ns": [1000, 3000, 10000, 30000, 100000], "budget": 0.3, "max_repeats": 3,
-               "o_n2_limit": 1.5, "resort_n": [10000], "resort_sigma": [0.0, 0.02, 0.3],
-               "resort_threads": [1], "table2": False, "n_b": 100000, "n_c": 100000}
+               "o_n2_limit": 1.5, "min_repeats": 2, "single_limit": 1.0, "resort_n": [10000], "resort_sigma": [0.0, 0.02, 0.3],
+               "resort_threads": [1], "table2": True, "table2_threads": [1], "n_b": 100000, "n_c": 100000}
     else:
         cfg = {"ns": [1000, 3000, 10000, 30000, 100000, 300000, 1000000], "budget": 1.5,
-               "max_repeats": 10, "o_n2_limit": 20.0, "resort_n": [100000, 1000000],
+               "max_repeats": 10, "o_n2_limit": 20.0, "min_repeats": 3, "single_limit": 8.0, "resort_n": [100000, 1000000],
                "resort_sigma": [0.0, 0.02, 0.1, 0.3, 1.0], "resort_threads": [1, 2],
-               "table2": True, "n_b": 100000, "n_c": 1000000}
+               "table2": True, "table2_threads": [1, 2], "n_b": 100000, "n_c": 1000000}
+    CFG = cfg
     out_dir = args.out if args.out.is_absolute() else Path.cwd() / args.out
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
@@ -709,8 +783,10 @@ def main(argv=None) -> int:
                 "cKDTree: scipy.spatial.cKDTree(points).query_pairs(r=2h, output_type='ndarray'), "
                 "tree build + query, timed in Python; query_pairs is single-threaded.",
                 "Each configuration runs in its own process with OMP_NUM_THREADS set; "
-                "rss_peak_mb is that process's ru_maxrss (includes Python, numpy and the points; "
-                "rss_before_mb is the value just before the timed search).",
+                "rss_peak_mb is that process's peak RSS, VmHWM from /proc/self/status (includes "
+                "Python, numpy and the points; rss_before_mb is the value just before the timed "
+                "search). ru_maxrss_mb (getrusage RUSAGE_SELF) is recorded as well but on Linux it "
+                "carries over the parent's RSS at fork time across exec.",
                 "The API always searches from scratch and sets sorted_before = false, so sort "
                 "'auto' is radix there; the re-sort case is emulated by handing the search points "
                 "already in the code order of a previous search (computed here with the same grid "
@@ -751,6 +827,12 @@ def main(argv=None) -> int:
 
     data["pair_count_agreement"] = derive(lattice, bandwidth)
     data["targets"] = targets(lattice, data["table2"], cfg["n_b"], cfg["n_c"])
+    every = lattice + data["resort"] + [r for row in data["table2"] for r in row["runs"]]
+    data["extension_stamps_seen"] = sorted({r["extension_stamp"] for r in every
+                                            if r.get("extension_stamp")})
+    if len(data["extension_stamps_seen"]) > 1:
+        data["notes"].append("WARNING: workers loaded more than one build of the extension "
+                             "(extension_stamp = mtime-size in each result).")
     data["extension_at_end"] = extension_info()
     if data["extension_at_end"].get("sha256") != data["extension_at_start"].get("sha256"):
         data["notes"].append("WARNING: the installed extension changed during the run.")
@@ -759,7 +841,8 @@ def main(argv=None) -> int:
 
     log("targets:")
     for name, v in data["targets"].items():
-        log(f"  {name}: {'PASS' if v['pass'] else 'FAIL'}  ({v['rule']})")
+        verdict = {True: "PASS", False: "FAIL", None: "NOT MEASURED"}[v["pass"]]
+        log(f"  {name}: {verdict}  ({v['rule']})")
     b = data["targets"]["b_position_vs_ckdtree_and_cell"]
     if "speedup_vs_ckdtree_full" in b:
         log(f"    cKDTree/position full {b['speedup_vs_ckdtree_full']:.2f}x, local "

@@ -1,7 +1,7 @@
 """Case descriptions: the Fortran namelist file, as Python dictionaries.
 
 A case file holds the namelist groups ``&run`` and ``&sph`` (once each)
-followed by any number of ``&material`` and ``&particles`` groups::
+followed by any number of ``&material``, ``&particles`` and ``&wall`` groups::
 
     &run
         name = 'sod'
@@ -39,7 +39,7 @@ __all__ = ["Case", "describe_parameters", "format_value"]
 #: Groups that appear at most once, in the order they are written.
 SINGLE_GROUPS = ("run", "sph")
 #: Repeated groups: file group name -> ``Case`` attribute.
-REPEATED_GROUPS = {"material": "materials", "particles": "particles"}
+REPEATED_GROUPS = {"material": "materials", "particles": "particles", "wall": "walls"}
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _MAX_LINE = 100
@@ -143,11 +143,12 @@ class Case:
     scalar; ``==`` treats the two as equal.
     """
 
-    def __init__(self, run=None, sph=None, materials=None, particles=None):
+    def __init__(self, run=None, sph=None, materials=None, particles=None, walls=None):
         self.run = _group(run, "&run")
         self.sph = _group(sph, "&sph")
         self.materials = [_group(m, "&material") for m in (materials or [])]
         self.particles = [_group(p, "&particles") for p in (particles or [])]
+        self.walls = [_group(w, "&wall") for w in (walls or [])]
 
     # -- reading -----------------------------------------------------------
     @classmethod
@@ -159,7 +160,7 @@ class Case:
             namelist = f90nml.reads(text)
         except Exception as exc:  # f90nml raises assorted exception types
             raise CaseError(f"cannot parse case file: {exc}") from exc
-        groups = {"run": None, "sph": None, "materials": [], "particles": []}
+        groups = {"run": None, "sph": None, "materials": [], "particles": [], "walls": []}
         for name, value in namelist.items():
             name = name.lower()
             # f90nml gives one Namelist for a group that appears once and a
@@ -237,6 +238,12 @@ class Case:
         self.particles.append(group)
         return group
 
+    def add_wall(self, **params) -> dict:
+        """Append a ``&wall`` (rigid frictionless plane) group and return its dict."""
+        group = _group(params, "&wall")
+        self.walls.append(group)
+        return group
+
     # -- convenience -------------------------------------------------------
     @property
     def name(self) -> str | None:
@@ -274,7 +281,7 @@ class Case:
     def __repr__(self):
         return (
             f"Case(run={self.run!r}, sph={self.sph!r}, "
-            f"materials={self.materials!r}, particles={self.particles!r})"
+            f"materials={self.materials!r}, particles={self.particles!r}, walls={self.walls!r})"
         )
 
 

@@ -138,7 +138,7 @@ class Results:
         back to parsing :attr:`case_text`.
         """
         params = self.case_params
-        groups = {"run": {}, "sph": {}, "materials": {}, "particles": {}}
+        groups = {"run": {}, "sph": {}, "materials": {}, "particles": {}, "walls": {}}
         for key, value in params.items():
             match = _PARAM.match(key)
             if not match:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .case import Case
-from .errors import CaseError, SimulationError, load_api, raise_for_status
+from .errors import CaseError, SimulationError, _text, load_api, raise_for_status
 from .results import Results
 
 __all__ = ["Simulation", "run", "FIELDS"]
@@ -106,11 +106,18 @@ class Simulation:
             "finished": bool(finished),
         }
 
+    @property
+    def fields(self) -> tuple:
+        """Names of the fields this simulation has (solids add stress, von Mises, plastic strain)."""
+        names, status = self._api().api_field_names(self._handle)
+        raise_for_status(status, "cannot list the fields")
+        return tuple(_text(names).split()) + _INTEGER_FIELDS
+
     def field(self, name: str) -> np.ndarray:
         """Return one field at the current time, in particle-id order."""
         info = self.info
-        if name not in fields_for_dimension(info["dimension"]):
-            raise KeyError(f"no field {name!r} in a {info['dimension']}-D simulation")
+        if name not in self.fields:
+            raise KeyError(f"no field {name!r} in this {info['dimension']}-D simulation; fields: {self.fields}")
         values, status, message = self._api().api_get_field(
             self._handle, name, info["n_particles"]
         )
@@ -122,7 +129,7 @@ class Simulation:
 
     def state(self) -> dict:
         """Return every field available in this dimension as numpy arrays."""
-        return {name: self.field(name) for name in fields_for_dimension(self.info["dimension"])}
+        return {name: self.field(name) for name in self.fields}
 
     # -- advancing ---------------------------------------------------------
     def _advance(self, n_steps: int, t_target: float) -> dict:

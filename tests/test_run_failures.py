@@ -10,7 +10,7 @@ def colliding_streams(density_form="continuity", dt=0.005, **run):
     """Two gas blocks rushing into each other; with continuity density and a time step far
     past the CFL limit the density of the colliding particles goes negative within steps."""
     return pf.Case(
-        run=dict(name="collide", dimension=1, dt=dt, n_steps=200, **run),
+        run=dict(name="collide", dimension=1, dt=dt, n_steps=200, allow_unstable=dt > 0, **run),
         sph=dict(density=density_form),
         materials=[dict(id=1, model="ideal_gas", gamma=1.4)],
         particles=[
@@ -64,6 +64,13 @@ def test_summation_density_survives_the_same_collision(tmp_path):
     results = pf.run(case, out=tmp_path / "ok.h5")
     assert results.status == "completed"
     assert results.time(-1) == pytest.approx(0.01)
+
+
+def test_fixed_step_past_the_stable_limit_is_refused(tmp_path):
+    case = colliding_streams()
+    case.run["allow_unstable"] = False
+    with pytest.raises(pf.CaseError, match=r"dt = 0.005 exceeds the stable limit .* allow_unstable"):
+        pf.Simulation(case)
 
 
 def test_advancing_after_a_failure_keeps_failing(tmp_path):

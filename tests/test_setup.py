@@ -8,7 +8,7 @@ GAS = [dict(id=1, model="ideal_gas")]
 
 
 def initial_state(particles, dimension, tmp_path=None):
-    case = pf.Case(run=dict(dimension=dimension, dt=1e-4, n_steps=1), materials=GAS, particles=particles)
+    case = pf.Case(run=dict(dimension=dimension, dt=1e-8, n_steps=1), materials=GAS, particles=particles)
     with pf.Simulation(case) as sim:
         return sim.state()
 

@@ -4,7 +4,7 @@ module api_backend
   use kinds, only: dp
   use errors, only: error_t, status_ok, status_case_error
   use simulation, only: simulation_t, simulation_init, simulation_advance, simulation_finish, &
-    simulation_field, simulation_synchronise, simulation_is_finished
+    simulation_field, simulation_synchronise, simulation_is_finished, field_names
   use simulation_handles, only: new_handle, get_simulation, free_handle, valid_handle
   use case_type, only: case_t
   use case_reader, only: read_case
@@ -16,11 +16,14 @@ module api_backend
     compute_codes, sort_codes
   use kinds, only: i8
   use pair_list, only: pair_list_t
+  use stress_tensor, only: jaumann_rate
+  use von_mises, only: von_mises_return
+  use elastic_solid, only: elastic_pressure
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
-  public :: backend_time_search, backend_time_resort
+  public :: backend_time_search, backend_time_resort, backend_field_names, backend_material_point
 
   integer, parameter :: message_length = 2048
 
@@ -405,6 +408,58 @@ contains
       values(j + 1) = key
     end do
   end subroutine sort_ascending
+
+  !> The real fields of a simulation's frames, blank-separated (x y vx vy rho ... ).
+  subroutine backend_field_names(handle, names, status)
+    integer, intent(in) :: handle
+    character(len=2048), intent(out) :: names
+    integer, intent(out) :: status
+    character(len=16), allocatable :: list(:)
+    type(simulation_t), pointer :: sim
+    integer :: k
+
+    names = ''
+    status = status_case_error
+    if (.not. valid_handle(handle)) return
+    sim => get_simulation(handle)
+    list = field_names(sim%p%dim, sim%p%strength)
+    do k = 1, size(list)
+      names = trim(names) // ' ' // trim(list(k))
+    end do
+    names = adjustl(names)
+    status = status_ok
+  end subroutine backend_field_names
+
+  !> Drive one material point along a path of velocity gradients, with the same point routines
+  !> as the solver (Jaumann rate, return mapping, pressure): explicit steps of dt, density from
+  !> d(rho)/dt = -rho tr(L). model 'elastic' or 'von_mises'.
+  subroutine backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
+      velocity_gradients, stress, pressure, plastic_strain, status)
+    character(len=*), intent(in) :: model
+    real(dp), intent(in) :: bulk_modulus, shear_modulus, yield_stress, reference_density, dt
+    real(dp), intent(in) :: velocity_gradients(:, :, :)
+    real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:)
+    integer, intent(out) :: status
+    real(dp) :: s(6), rho, strain
+    integer :: k
+
+    status = status_ok
+    if (model /= 'elastic' .and. model /= 'von_mises') then
+      status = status_case_error
+      return
+    end if
+    s = 0.0_dp
+    rho = reference_density
+    strain = 0.0_dp
+    do k = 1, size(velocity_gradients, 3)
+      s = s + dt * jaumann_rate(shear_modulus, s, velocity_gradients(:, :, k))
+      if (model == 'von_mises') call von_mises_return(shear_modulus, yield_stress, s, strain)
+      rho = rho * exp(-dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k)))
+      stress(:, k) = s
+      pressure(k) = elastic_pressure(bulk_modulus, reference_density, rho)
+      plastic_strain(k) = strain
+    end do
+  end subroutine backend_material_point
 
   subroutine backend_threads(threads)
     !$ use omp_lib, only: omp_get_max_threads

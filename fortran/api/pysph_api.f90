@@ -6,12 +6,12 @@ module pysph_api
   use kinds, only: dp, i8
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
-    backend_check_pairs, backend_time_search, backend_time_resort
+    backend_check_pairs, backend_time_search, backend_time_resort, backend_field_names, backend_material_point
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
-  public :: api_time_search, api_time_resort
+  public :: api_time_search, api_time_resort, api_field_names, api_material_point
 
 contains
 
@@ -161,6 +161,29 @@ contains
     integer, intent(out) :: used, descents
     call backend_time_resort(sort, box_factor, x_before, x_after, h_max, seconds, used, descents)
   end subroutine api_time_resort
+
+  !> Names of the real per-particle fields of a simulation (blank-separated); id, type and
+  !> material come on top as integers.
+  subroutine api_field_names(handle, names, status)
+    integer, intent(in) :: handle
+    character(len=2048), intent(out) :: names
+    integer, intent(out) :: status
+    call backend_field_names(handle, names, status)
+  end subroutine api_field_names
+
+  !> One material point driven along velocity gradients L(:, :, k), k = 1..n, with time step dt:
+  !> deviatoric stress (xx, yy, zz, xy, yz, zx), pressure and plastic strain after each step.
+  subroutine api_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, n, &
+      velocity_gradients, stress, pressure, plastic_strain, status)
+    character(len=*), intent(in) :: model
+    real(dp), intent(in) :: bulk_modulus, shear_modulus, yield_stress, reference_density, dt
+    integer, intent(in) :: n
+    real(dp), intent(in) :: velocity_gradients(3, 3, n)
+    real(dp), intent(out) :: stress(6, n), pressure(n), plastic_strain(n)
+    integer, intent(out) :: status
+    call backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
+      velocity_gradients, stress, pressure, plastic_strain, status)
+  end subroutine api_material_point
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
   subroutine api_threads(threads)

@@ -1,6 +1,7 @@
 # Order matters only for readability: meson scans Fortran module dependencies itself.
 srcs += files(
   'core/kinds.f90',
+  'core/parallel_config.f90',
   'core/errors.f90',
   'core/strings.f90',
   'core/parameters.f90',
@@ -17,7 +18,11 @@ srcs += files(
   'state/particles.f90',
   'setup/particle_setup.f90',
   'density/density.f90',
+  'boundaries/mirror_walls.f90',
+  'materials/stress_tensor.f90',
   'materials/ideal_gas.f90',
+  'materials/elastic_solid.f90',
+  'materials/von_mises.f90',
   'materials/material_models.f90',
   'forces/forces.f90',
   'integrate/leapfrog.f90',

@@ -13,7 +13,7 @@ module case_reader
   use namelist_parser, only: nml_group_t, parse_namelist_file, split_items, lower_case
   use case_type, only: case_t, material_settings_t, generator_settings_t, resolved_param_t, &
     density_summation, &
-    density_continuity, model_ideal_gas, shape_line, shape_rectangle, shape_box, &
+    density_continuity, model_ideal_gas, model_elastic, model_von_mises, wall_settings_t, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file
   implicit none
   private
@@ -49,7 +49,7 @@ contains
     do k = 1, size(groups)
       if (.not. is_choice(trim(groups(k)%name), known_groups)) then
         call fatal_error(error, status_case_error, where(path, groups(k)%line) // "unknown group '&" // &
-          trim(groups(k)%name) // "'; the groups are &run, &sph, &material, &particles")
+          trim(groups(k)%name) // "'; the groups are &run, &sph, &material, &particles, &wall")
         return
       end if
       call check_names(path, groups(k), table, error)
@@ -97,6 +97,14 @@ contains
       end do
     end do
 
+    allocate (case%walls(count_groups(groups, 'wall')))
+    do m = 1, size(case%walls)
+      call open_group(path, groups, 'wall', m, context)
+      context%prefix = 'wall(' // to_text(m) // ')'
+      call read_wall(context, table, case, case%walls(m), error)
+      if (allocated(error)) return
+    end do
+
     allocate (case%generators(n_particles))
     do m = 1, n_particles
       call open_group(path, groups, 'particles', m, context)
@@ -131,6 +139,8 @@ contains
     call get_real(context, table, 'output_interval', case%run%output_interval, case, error)
     if (allocated(error)) return
     call get_real(context, table, 'progress_interval', case%run%progress_interval, case, error)
+    if (allocated(error)) return
+    call get_logical(context, table, 'allow_unstable', case%run%allow_unstable, case, error)
     if (allocated(error)) return
     if (case%run%t_end <= 0.0_dp .and. case%run%n_steps <= 0) then
       call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
@@ -201,6 +211,10 @@ contains
     if (allocated(error)) return
     call get_real(context, table, 'xsph_epsilon', case%sph%xsph_epsilon, case, error)
     if (allocated(error)) return
+    call get_real(context, table, 'artificial_stress', case%sph%artificial_stress, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'artificial_stress_exponent', case%sph%artificial_stress_exponent, case, error)
+    if (allocated(error)) return
   end subroutine read_sph
 
   subroutine read_material(context, table, case, material, error)
@@ -218,10 +232,88 @@ contains
     select case (model)
     case ('ideal_gas')
       material%model = model_ideal_gas
+      call check_parameters_for(context, "model '" // model // "'", [character(len=24) ::], &
+        [character(len=24) :: 'reference_density', 'bulk_modulus', 'shear_modulus', 'youngs_modulus', &
+        'poisson_ratio', 'yield_stress'], error)
+      if (allocated(error)) return
       call get_real(context, table, 'gamma', material%gamma, case, error)
       if (allocated(error)) return
+    case ('elastic', 'von_mises')
+      material%model = model_elastic
+      if (model == 'von_mises') material%model = model_von_mises
+      if (model == 'von_mises') then
+        call check_parameters_for(context, "model '" // model // "'", &
+          [character(len=24) :: 'reference_density', 'yield_stress'], [character(len=24) :: 'gamma'], error)
+      else
+        call check_parameters_for(context, "model '" // model // "'", [character(len=24) :: 'reference_density'], &
+          [character(len=24) :: 'gamma', 'yield_stress'], error)
+      end if
+      if (allocated(error)) return
+      call get_real(context, table, 'reference_density', material%reference_density, case, error)
+      if (allocated(error)) return
+      call read_elastic_constants(context, table, case, material, error)
+      if (allocated(error)) return
+      if (material%model == model_von_mises) then
+        call get_real(context, table, 'yield_stress', material%yield_stress, case, error)
+        if (allocated(error)) return
+      end if
     end select
   end subroutine read_material
+
+  !> K and G directly, or from E and nu: K = E / (3 (1 - 2 nu)), G = E / (2 (1 + nu)).
+  subroutine read_elastic_constants(context, table, case, material, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(material_settings_t), intent(inout) :: material
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: youngs, poisson
+
+    if (has_entry(context, 'bulk_modulus') .or. has_entry(context, 'shear_modulus')) then
+      call check_parameters_for(context, 'bulk_modulus with shear_modulus', &
+        [character(len=24) :: 'bulk_modulus', 'shear_modulus'], [character(len=24) :: 'youngs_modulus', &
+        'poisson_ratio'], error)
+      if (allocated(error)) return
+      call get_real(context, table, 'bulk_modulus', material%bulk_modulus, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'shear_modulus', material%shear_modulus, case, error)
+    else
+      call check_parameters_for(context, 'an elastic solid', &
+        [character(len=24) :: 'youngs_modulus', 'poisson_ratio'], [character(len=24) ::], error)
+      if (allocated(error)) return
+      call get_real(context, table, 'youngs_modulus', youngs, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'poisson_ratio', poisson, case, error)
+      if (allocated(error)) return
+      material%bulk_modulus = youngs / (3.0_dp * (1.0_dp - 2.0_dp * poisson))
+      material%shear_modulus = youngs / (2.0_dp * (1.0_dp + poisson))
+      if (material%shear_modulus <= 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'poisson_ratio')) // &
+          '&material: poisson_ratio gives a non-positive shear modulus')
+      end if
+    end if
+  end subroutine read_elastic_constants
+
+  subroutine read_wall(context, table, case, wall, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(wall_settings_t), intent(out) :: wall
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: length
+
+    call get_vector(context, table, 'point', case%run%dimension, wall%point, case, error)
+    if (allocated(error)) return
+    call get_vector(context, table, 'normal', case%run%dimension, wall%normal, case, error)
+    if (allocated(error)) return
+    length = sqrt(sum(wall%normal**2))
+    if (length <= 0.0_dp) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'normal')) // &
+        '&wall: normal must not be zero')
+      return
+    end if
+    wall%normal = wall%normal / length
+  end subroutine read_wall
 
   subroutine read_generator(context, table, case, generator, error)
     type(group_context_t), intent(in) :: context
@@ -277,7 +369,7 @@ contains
     ! Each shape takes its own parameters; one that belongs to another shape is an error.
     select case (generator%shape)
     case (shape_line, shape_rectangle, shape_box)
-      call check_shape_parameters(context, shape, [character(len=12) :: 'x_min', 'x_max'], &
+      call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'x_min', 'x_max'], &
         [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file'], error)
       if (allocated(error)) return
       call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
@@ -295,10 +387,10 @@ contains
       end do
     case (shape_disc, shape_cylinder)
       if (generator%shape == shape_disc) then
-        call check_shape_parameters(context, shape, [character(len=12) :: 'radius'], &
+        call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'radius'], &
           [character(len=12) :: 'x_min', 'x_max', 'length', 'file'], error)
       else
-        call check_shape_parameters(context, shape, [character(len=12) :: 'radius', 'length'], &
+        call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'radius', 'length'], &
           [character(len=12) :: 'x_min', 'x_max', 'file'], error)
       end if
       if (allocated(error)) return
@@ -319,7 +411,7 @@ contains
         if (allocated(error)) return
       end if
     case (shape_file)
-      call check_shape_parameters(context, shape, [character(len=12) :: 'file'], &
+      call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'file'], &
         [character(len=12) :: 'x_min', 'x_max', 'centre', 'radius', 'inner_radius', 'length', 'offset'], error)
       if (allocated(error)) return
       call get_string(context, table, 'file', generator%file, case, error)
@@ -337,6 +429,8 @@ contains
     call get_vector(context, table, 'velocity', dim, generator%velocity, case, error)
     if (allocated(error)) return
     call get_real(context, table, 'h', generator%h, case, error)
+    if (allocated(error)) return
+    call get_logical(context, table, 'fixed', generator%fixed, case, error)
     if (allocated(error)) return
   end subroutine read_generator
 
@@ -651,10 +745,11 @@ contains
     end do
   end subroutine open_group
 
-  !> Parameters a shape needs must be given; parameters of other shapes must not be.
-  subroutine check_shape_parameters(context, shape, needed, foreign, error)
+  !> Parameters that `what` (a shape, a model) needs must be given; parameters that belong to
+  !> something else must not be: a case switches on only what it asks for.
+  subroutine check_parameters_for(context, what, needed, foreign, error)
     type(group_context_t), intent(in) :: context
-    character(len=*), intent(in) :: shape
+    character(len=*), intent(in) :: what
     character(len=*), intent(in) :: needed(:), foreign(:)
     type(error_t), allocatable, intent(out) :: error
     integer :: k
@@ -662,18 +757,18 @@ contains
     do k = 1, size(needed)
       if (.not. has_entry(context, trim(needed(k)))) then
         call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
-          "&particles: shape '" // shape // "' needs '" // trim(needed(k)) // "'")
+          "&" // context%group%name // ": " // what // " needs '" // trim(needed(k)) // "'")
         return
       end if
     end do
     do k = 1, size(foreign)
       if (has_entry(context, trim(foreign(k)))) then
         call fatal_error(error, status_case_error, where(context%path, entry_line(context, trim(foreign(k)))) // &
-          "&particles: '" // trim(foreign(k)) // "' is not used by shape '" // shape // "'")
+          "&" // context%group%name // ": '" // trim(foreign(k)) // "' is not used by " // what)
         return
       end if
     end do
-  end subroutine check_shape_parameters
+  end subroutine check_parameters_for
 
   logical function has_entry(context, name)
     type(group_context_t), intent(in) :: context

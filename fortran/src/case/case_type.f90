@@ -9,11 +9,11 @@ module case_type
   public :: case_t, run_settings_t, sph_settings_t, material_settings_t, generator_settings_t
   public :: resolved_param_t
   public :: density_summation, density_continuity
-  public :: model_ideal_gas
+  public :: model_ideal_gas, model_elastic, model_von_mises, wall_settings_t
   public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file
 
   integer, parameter :: density_summation = 1, density_continuity = 2
-  integer, parameter :: model_ideal_gas = 1
+  integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
   integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6
 
@@ -28,6 +28,7 @@ module case_type
     real(dp) :: dt_min = 0.0_dp
     real(dp) :: output_interval = 0.0_dp
     real(dp) :: progress_interval = 5.0_dp
+    logical :: allow_unstable = .false.
   end type run_settings_t
 
   type :: sph_settings_t
@@ -41,13 +42,25 @@ module case_type
     real(dp) :: beta = 1.0_dp
     real(dp) :: eta = 0.1_dp
     real(dp) :: xsph_epsilon = 0.0_dp
+    real(dp) :: artificial_stress = 0.0_dp
+    real(dp) :: artificial_stress_exponent = 4.0_dp
   end type sph_settings_t
 
   type :: material_settings_t
     integer :: id = 1
     integer :: model = model_ideal_gas
     real(dp) :: gamma = 1.4_dp
+    real(dp) :: reference_density = 0.0_dp
+    real(dp) :: bulk_modulus = 0.0_dp
+    real(dp) :: shear_modulus = 0.0_dp
+    real(dp) :: yield_stress = 0.0_dp
   end type material_settings_t
+
+  !> A rigid frictionless plane: particles see their mirror images across it.
+  type :: wall_settings_t
+    real(dp) :: point(3) = 0.0_dp
+    real(dp) :: normal(3) = 0.0_dp    !< unit normal into the material
+  end type wall_settings_t
 
   type :: generator_settings_t
     integer :: shape = shape_line
@@ -63,6 +76,7 @@ module case_type
     real(dp) :: energy = 0.0_dp
     real(dp) :: velocity(3) = 0.0_dp
     real(dp) :: h = 0.0_dp
+    logical :: fixed = .false.
   end type generator_settings_t
 
   !> A parameter as resolved (given or defaulted), recorded in the results file.
@@ -80,6 +94,7 @@ module case_type
     type(sph_settings_t) :: sph
     type(material_settings_t), allocatable :: materials(:)
     type(generator_settings_t), allocatable :: generators(:)
+    type(wall_settings_t), allocatable :: walls(:)
     type(resolved_param_t), allocatable :: resolved(:)
   end type case_t
 

@@ -15,7 +15,7 @@ module parameters
   integer, parameter :: kind_logical = 4
   integer, parameter :: kind_real_vector = 5   !< one to three reals (x, y, z)
 
-  character(len=*), parameter :: known_groups = 'run|sph|material|particles'
+  character(len=*), parameter :: known_groups = 'run|sph|material|particles|wall'
 
   type :: param_def_t
     character(len=:), allocatable :: group
@@ -89,6 +89,8 @@ contains
             ge=0.0_dp), &
       entry('run', 'output_interval', kind_real, 's', '0', &
             'time between output frames; 0 = first and last frame only', ge=0.0_dp), &
+      entry('run', 'allow_unstable', kind_logical, '-', '.false.', &
+            'run a fixed dt above the stable (CFL) limit instead of refusing it, for stability studies'), &
       entry('run', 'progress_interval', kind_real, 's (wall)', '5', &
             'wall-clock seconds between progress lines of sphsim', gt=0.0_dp), &
       ! ---- &sph: the discretisation
@@ -115,15 +117,31 @@ contains
       entry('sph', 'beta', kind_real, '-', '1', 'Monaghan artificial viscosity: quadratic term', ge=0.0_dp), &
       entry('sph', 'eta', kind_real, '-', '0.1', &
             'artificial viscosity singularity guard, as a fraction of h', gt=0.0_dp, le=1.0_dp), &
+      entry('sph', 'artificial_stress', kind_real, '-', '0', &
+            'Monaghan (2000) artificial stress factor epsilon against the tensile instability; 0 = off', &
+            ge=0.0_dp, le=1.0_dp), &
+      entry('sph', 'artificial_stress_exponent', kind_real, '-', '4', &
+            'exponent n of f_ij = W_ij / W(spacing) in the artificial stress', gt=0.0_dp, le=16.0_dp), &
       entry('sph', 'xsph_epsilon', kind_real, '-', '0', 'XSPH velocity smoothing factor (Monaghan 1989)', &
             ge=0.0_dp, le=1.0_dp), &
       ! ---- &material: one group per material
       entry('material', 'id', kind_integer, '-', '', 'material number, referenced by &particles', &
             ge=1.0_dp, le=1000.0_dp, required=.true.), &
-      entry('material', 'model', kind_string, '-', '', 'constitutive model', choices='ideal_gas', &
-            required=.true.), &
-      entry('material', 'gamma', kind_real, '-', '1.4', 'ideal gas: ratio of specific heats', &
+      entry('material', 'model', kind_string, '-', '', &
+            'constitutive model: ideal gas; elastic solid; elastic-perfectly-plastic von Mises solid', &
+            choices='ideal_gas|elastic|von_mises', required=.true.), &
+      entry('material', 'gamma', kind_real, '-', '1.4', 'ideal_gas: ratio of specific heats', &
             gt=1.0_dp, le=10.0_dp), &
+      entry('material', 'reference_density', kind_real, 'kg/m^3', '', &
+            'solids: density at zero pressure rho0, in p = K (rho/rho0 - 1) (required for solids)', gt=0.0_dp), &
+      entry('material', 'bulk_modulus', kind_real, 'Pa', '', &
+            'solids: bulk modulus K (give K and G, or youngs_modulus and poisson_ratio)', gt=0.0_dp), &
+      entry('material', 'shear_modulus', kind_real, 'Pa', '', 'solids: shear modulus G', gt=0.0_dp), &
+      entry('material', 'youngs_modulus', kind_real, 'Pa', '', 'solids: Young''s modulus E', gt=0.0_dp), &
+      entry('material', 'poisson_ratio', kind_real, '-', '', 'solids: Poisson''s ratio nu', &
+            gt=-1.0_dp, lt=0.5_dp), &
+      entry('material', 'yield_stress', kind_real, 'Pa', '', 'von_mises: yield stress sigma_y (required)', &
+            gt=0.0_dp), &
       ! ---- &particles: one group per particle generator
       entry('particles', 'shape', kind_string, '-', '', &
             'generator: a lattice filling x_min..x_max (line 1D, rectangle 2D, box 3D), a disc or ' // &
@@ -154,7 +172,13 @@ contains
             gt=0.0_dp, required=.true.), &
       entry('particles', 'energy', kind_real, 'J/kg', '0', 'initial specific internal energy', ge=0.0_dp), &
       entry('particles', 'velocity', kind_real_vector, 'm/s', '0', 'initial velocity'), &
-      entry('particles', 'h', kind_real, 'm', '0', 'smoothing length; 0 = h_factor * spacing', ge=0.0_dp) &
+      entry('particles', 'h', kind_real, 'm', '0', 'smoothing length; 0 = h_factor * spacing', ge=0.0_dp), &
+      entry('particles', 'fixed', kind_logical, '-', '.false.', &
+            'particles held in place (a clamp): velocity zero, stress still evolves'), &
+      ! ---- &wall: rigid frictionless planes, one group per wall
+      entry('wall', 'point', kind_real_vector, 'm', '0', 'a point on the wall plane'), &
+      entry('wall', 'normal', kind_real_vector, '-', '', &
+            'normal of the plane, pointing into the material (any length)', required=.true.) &
     ]
   end function parameter_table
 
@@ -238,7 +262,8 @@ contains
       write (unit, '(a)') '`fortran/src/core/parameters.f90`; do not edit by hand.'
       write (unit, '(a)') ''
       write (unit, '(a)') 'A case is a Fortran namelist file. `&run` and `&sph` appear at most once;'
-      write (unit, '(a)') '`&material` and `&particles` may repeat, one group per material or generator.'
+      write (unit, '(a)') '`&material`, `&particles` and `&wall` may repeat, one group per material,'
+      write (unit, '(a)') 'generator or wall.'
       write (unit, '(a)') 'Vectors (`x_min`, `velocity`, ...) take as many components as the dimension.'
     end if
     do k = 1, size(table)

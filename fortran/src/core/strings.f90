@@ -42,7 +42,7 @@ contains
       if (text(1:1) == '.') text = '0' // text
       if (text(1:min(2, len(text))) == '-.') text = '-0' // text(2:)
     else
-      write (buffer, '(es17.9e3)') value
+      write (buffer, '(es16.9)') value
       buffer = adjustl(buffer)
       e_position = index(buffer, 'E')
       text = strip_zeros(buffer(1:e_position - 1)) // trim(buffer(e_position:))

@@ -2,51 +2,65 @@
 !> or its rate from the continuity equation (thesis Eq. 14).
 module density
   use kinds, only: dp
+  use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
   use kernel, only: kernel_w
+  use case_type, only: wall_settings_t
+  use mirror_walls, only: wall_pairs_t, mirror_vector
   implicit none
   private
   public :: summation_density, continuity_rate
 
 contains
 
-  !> rho_i = m_i W(0, h_i) + sum_j m_j W_ij
-  subroutine summation_density(pairs, mass, h, kernel_id, dim, rho)
+  !> rho_i = m_i W(0, h_i) + sum_j m_j W_ij  (mirror images across walls included)
+  subroutine summation_density(pairs, wall_pairs, mass, h, kernel_id, dim, rho)
     type(pair_list_t), intent(in) :: pairs
+    type(wall_pairs_t), intent(in) :: wall_pairs
     real(dp), intent(in) :: mass(:), h(:)
     integer, intent(in) :: kernel_id, dim
     real(dp), intent(out) :: rho(:)
     integer :: i, k
     real(dp) :: sum_i
 
-    !$omp parallel do default(none) shared(pairs, mass, h, kernel_id, dim, rho) private(i, k, sum_i) &
-    !$omp schedule(static)
+    !$omp parallel do default(none) shared(pairs, wall_pairs, mass, h, kernel_id, dim, rho) private(i, k, sum_i) &
+    !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = mass(i) * kernel_w(kernel_id, dim, 0.0_dp, h(i))
       do k = pairs%start(i), pairs%start(i + 1) - 1
         sum_i = sum_i + mass(pairs%neighbour(k)) * pairs%w(k)
+      end do
+      do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
+        sum_i = sum_i + mass(wall_pairs%neighbour(k)) * wall_pairs%w(k)
       end do
       rho(i) = sum_i
     end do
     !$omp end parallel do
   end subroutine summation_density
 
-  !> drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij
-  subroutine continuity_rate(pairs, mass, v, drho)
+  !> drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij  (mirror images across walls included)
+  subroutine continuity_rate(pairs, wall_pairs, walls, mass, v, drho)
     type(pair_list_t), intent(in) :: pairs
+    type(wall_pairs_t), intent(in) :: wall_pairs
+    type(wall_settings_t), intent(in) :: walls(:)
     real(dp), intent(in) :: mass(:), v(:, :)
     real(dp), intent(out) :: drho(:)
     integer :: i, j, k, dim
     real(dp) :: sum_i
 
     dim = size(v, 1)
-    !$omp parallel do default(none) shared(pairs, mass, v, drho, dim) private(i, j, k, sum_i) &
-    !$omp schedule(static)
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, mass, v, drho, dim) private(i, j, k, sum_i) &
+    !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = 0.0_dp
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         sum_i = sum_i + mass(j) * dot_product(v(1:dim, i) - v(1:dim, j), pairs%dwdx(1:dim, k))
+      end do
+      do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
+        j = wall_pairs%neighbour(k)
+        sum_i = sum_i + mass(j) * dot_product(v(1:dim, i) - mirror_vector(walls(wall_pairs%wall(k)), &
+          v(1:dim, j), dim), wall_pairs%dwdx(1:dim, k))
       end do
       drho(i) = sum_i
     end do

@@ -1,60 +1,232 @@
-!> Momentum and energy equations in the symmetric SPH form (thesis Eq. 12; Liu & Liu 2003
-!> Eqs. 4.42-4.43 with Monaghan's artificial viscosity, Monaghan 1992 Eq. 4.1), and XSPH
-!> (Monaghan 1989).
-!>   dv_i/dt = - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij
-!>   de_i/dt = 1/2 sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) v_ij . grad_i W_ij
-!>   Pi_ij = (-alpha c_ij mu_ij + beta mu_ij^2) / rho_ij  when v_ij . x_ij < 0, else 0,
-!>   mu_ij = h_ij v_ij . x_ij / (r_ij^2 + eta^2 h_ij^2).
+!> The SPH sums of the equations of motion.
+!> Momentum with the full stress tensor sigma = -p I + s (thesis Eq. 12; Libersky & Petschek
+!> 1991), Monaghan's artificial viscosity (Monaghan 1992) and artificial stress (Monaghan 2000,
+!> Gray, Monaghan & Swift 2001):
+!>   dv_i^a/dt = sum_j m_j (sigma_i^ab/rho_i^2 + sigma_j^ab/rho_j^2 - Pi_ij delta^ab
+!>               + f_ij^n (R_i^ab + R_j^ab)) dW_ij/dx_i^b
+!>   de_i/dt   = -1/2 sum_j m_j (same bracket)^ab (v_i - v_j)^a dW_ij/dx_i^b
+!>   Pi_ij = (-alpha c_ij mu_ij + beta mu_ij^2) / rho_ij when v_ij . x_ij < 0, else 0,
+!>   mu_ij = h_ij v_ij . x_ij / (r_ij^2 + eta^2 h_ij^2),  f_ij = W_ij / W(spacing, h_ij).
+!> For a gas (s = 0) these are Liu & Liu's (2003) Eqs. 4.42-4.43. The velocity gradient for the
+!> strain and rotation rates (thesis Eqs. 8-10): L_i^ab = sum_j m_j/rho_j (v_j - v_i)^a dW_ij/dx_i^b.
+!> Mirror images across walls enter every sum as extra neighbours (mirror_walls).
 module forces
   use kinds, only: dp
+  use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
   use particles, only: particles_t
-  use case_type, only: sph_settings_t
+  use case_type, only: sph_settings_t, wall_settings_t
+  use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor
+  use kernel, only: kernel_w
+  use stress_tensor, only: to_matrix, principal_axes
   implicit none
   private
-  public :: momentum_and_energy, xsph_velocity
+  public :: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
 
 contains
 
-  subroutine momentum_and_energy(pairs, sph, p)
+  !> sigma/rho^2 of each particle as (xx, yy, zz, xy, yz, zx).
+  subroutine stress_over_rho2(p, a)
+    type(particles_t), intent(in) :: p
+    real(dp), intent(out) :: a(:, :)
+    integer :: i
+
+    !$omp parallel do default(none) shared(p, a) private(i) schedule(static) if(p%n >= parallel_light)
+    do i = 1, p%n
+      a(:, i) = 0.0_dp
+      a(1:3, i) = -p%p(i)
+      if (p%strength) a(:, i) = a(:, i) + p%stress(:, i)
+      a(:, i) = a(:, i) / p%rho(i)**2
+    end do
+    !$omp end parallel do
+  end subroutine stress_over_rho2
+
+  subroutine momentum_and_energy(pairs, wall_pairs, walls, sph, kernel_id, p)
     type(pair_list_t), intent(in) :: pairs
+    type(wall_pairs_t), intent(in) :: wall_pairs
+    type(wall_settings_t), intent(in) :: walls(:)
     type(sph_settings_t), intent(in) :: sph
+    integer, intent(in) :: kernel_id
     type(particles_t), intent(inout) :: p
+    real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
-    real(dp) :: acc(3), de, x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, f, p_over_rho2_i, alpha, beta, eta2
+    real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n
+    logical :: use_artificial
 
     dim = p%dim
-    alpha = sph%alpha
-    beta = sph%beta
-    eta2 = sph%eta**2
-    x_ij = 0.0_dp
-    v_ij = 0.0_dp
-    !$omp parallel do default(none) shared(pairs, p, dim, alpha, beta, eta2) &
-    !$omp private(i, j, k, acc, de, x_ij, v_ij, vr, h_ij, mu, pi_ij, f, p_over_rho2_i) schedule(static)
+    allocate (a(6, p%n))
+    call stress_over_rho2(p, a)
+    use_artificial = size(p%artificial, 2) > 0
+    allocate (w_ref(p%n))
+    if (use_artificial) then
+      do i = 1, p%n
+        w_ref(i) = kernel_w(kernel_id, dim, p%spacing(i), p%h(i))
+      end do
+    end if
+    v_j = 0.0_dp
+    r_j = 0.0_dp
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, sph, p, a, w_ref, dim, use_artificial) &
+    !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n) schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
       de = 0.0_dp
-      p_over_rho2_i = p%p(i) / p%rho(i)**2
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
-        x_ij(1:dim) = p%x(1:dim, i) - p%x(1:dim, j)
-        v_ij(1:dim) = p%v(1:dim, i) - p%v(1:dim, j)
-        vr = dot_product(v_ij(1:dim), x_ij(1:dim))
-        pi_ij = 0.0_dp
-        if (vr < 0.0_dp) then
-          h_ij = 0.5_dp * (p%h(i) + p%h(j))
-          mu = h_ij * vr / (dot_product(x_ij(1:dim), x_ij(1:dim)) + eta2 * h_ij * h_ij)
-          pi_ij = (-alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
+        bracket = a(:, i) + a(:, j)
+        if (use_artificial) then
+          f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
+          bracket = bracket + f_n * (p%artificial(:, i) + p%artificial(:, j))
         end if
-        f = p%mass(j) * (p_over_rho2_i + p%p(j) / p%rho(j)**2 + pi_ij)
-        acc(1:dim) = acc(1:dim) - f * pairs%dwdx(1:dim, k)
-        de = de + 0.5_dp * f * dot_product(v_ij(1:dim), pairs%dwdx(1:dim, k))
+        call add_pair(i, j, p%v(1:dim, j), bracket, pairs%dwdx(1:dim, k), p, sph, dim, acc, de)
+      end do
+      do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
+        j = wall_pairs%neighbour(k)
+        associate (wall => walls(wall_pairs%wall(k)))
+          v_j(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim)
+          a_j = mirror_tensor(wall, a(:, j))
+          bracket = a(:, i) + a_j
+          if (use_artificial) then
+            r_j = mirror_tensor(wall, p%artificial(:, j))
+            f_n = (wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
+            bracket = bracket + f_n * (p%artificial(:, i) + r_j)
+          end if
+          call add_pair(i, j, v_j(1:dim), bracket, wall_pairs%dwdx(1:dim, k), p, sph, dim, acc, de, &
+            image_of_x=x_image(wall, p%x(1:dim, j), dim))
+        end associate
       end do
       p%a(1:dim, i) = acc(1:dim)
       p%de(i) = de
     end do
     !$omp end parallel do
   end subroutine momentum_and_energy
+
+  pure function x_image(wall, x, dim) result(image)
+    type(wall_settings_t), intent(in) :: wall
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: x(dim)
+    real(dp) :: image(dim)
+    image = x - 2.0_dp * dot_product(x - wall%point(1:dim), wall%normal(1:dim)) * wall%normal(1:dim)
+  end function x_image
+
+  !> One neighbour's contribution to particle i's acceleration and energy rate. The neighbour is
+  !> particle j, or its mirror image (then v_j and x are the image's).
+  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, image_of_x)
+    integer, intent(in) :: i, j, dim
+    real(dp), intent(in) :: v_j(dim), grad(dim)
+    real(dp), intent(inout) :: bracket(6)
+    type(particles_t), intent(in) :: p
+    type(sph_settings_t), intent(in) :: sph
+    real(dp), intent(inout) :: acc(3), de
+    real(dp), intent(in), optional :: image_of_x(dim)
+    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3)
+
+    if (present(image_of_x)) then
+      x_ij(1:dim) = p%x(1:dim, i) - image_of_x
+    else
+      x_ij(1:dim) = p%x(1:dim, i) - p%x(1:dim, j)
+    end if
+    v_ij(1:dim) = p%v(1:dim, i) - v_j
+    vr = dot_product(v_ij(1:dim), x_ij(1:dim))
+    if (vr < 0.0_dp) then
+      h_ij = 0.5_dp * (p%h(i) + p%h(j))
+      mu = h_ij * vr / (dot_product(x_ij(1:dim), x_ij(1:dim)) + sph%eta**2 * h_ij * h_ij)
+      pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
+      bracket(1:3) = bracket(1:3) - pi_ij
+    end if
+    ! force^a = bracket^ab grad^b, with bracket symmetric (xx, yy, zz, xy, yz, zx)
+    select case (dim)
+    case (1)
+      force(1) = bracket(1) * grad(1)
+    case (2)
+      force(1) = bracket(1) * grad(1) + bracket(4) * grad(2)
+      force(2) = bracket(4) * grad(1) + bracket(2) * grad(2)
+    case default
+      force(1) = bracket(1) * grad(1) + bracket(4) * grad(2) + bracket(6) * grad(3)
+      force(2) = bracket(4) * grad(1) + bracket(2) * grad(2) + bracket(5) * grad(3)
+      force(3) = bracket(6) * grad(1) + bracket(5) * grad(2) + bracket(3) * grad(3)
+    end select
+    acc(1:dim) = acc(1:dim) + p%mass(j) * force(1:dim)
+    de = de - 0.5_dp * p%mass(j) * dot_product(v_ij(1:dim), force(1:dim))
+  end subroutine add_pair
+
+  !> L_i^ab = sum_j m_j / rho_j (v_j - v_i)^a dW_ij/dx_i^b, mirror images included.
+  subroutine velocity_gradient(pairs, wall_pairs, walls, p)
+    type(pair_list_t), intent(in) :: pairs
+    type(wall_pairs_t), intent(in) :: wall_pairs
+    type(wall_settings_t), intent(in) :: walls(:)
+    type(particles_t), intent(inout) :: p
+    integer :: i, j, k, dim, a, b
+    real(dp) :: grad(3, 3), dv(3), weight
+
+    dim = p%dim
+    dv = 0.0_dp
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim) &
+    !$omp private(i, j, k, a, b, grad, dv, weight) schedule(static) if(p%n >= parallel_pairs)
+    do i = 1, p%n
+      grad = 0.0_dp
+      do k = pairs%start(i), pairs%start(i + 1) - 1
+        j = pairs%neighbour(k)
+        weight = p%mass(j) / p%rho(j)
+        dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
+        do b = 1, dim
+          do a = 1, dim
+            grad(a, b) = grad(a, b) + weight * dv(a) * pairs%dwdx(b, k)
+          end do
+        end do
+      end do
+      do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
+        j = wall_pairs%neighbour(k)
+        weight = p%mass(j) / p%rho(j)
+        dv(1:dim) = mirror_vector(walls(wall_pairs%wall(k)), p%v(1:dim, j), dim) - p%v(1:dim, i)
+        do b = 1, dim
+          do a = 1, dim
+            grad(a, b) = grad(a, b) + weight * dv(a) * wall_pairs%dwdx(b, k)
+          end do
+        end do
+      end do
+      p%grad_v(:, :, i) = grad
+    end do
+    !$omp end parallel do
+  end subroutine velocity_gradient
+
+  !> Artificial stress R_i (Monaghan 2000; Gray et al. 2001): in the principal frame of the
+  !> total stress, R^a'a' = -epsilon sigma^a'a' / rho^2 where sigma^a'a' > 0 (tension), else 0,
+  !> rotated back. In 2D only the in-plane principal directions are used.
+  subroutine compute_artificial_stress(p, epsilon)
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: epsilon
+    integer :: i, k
+    real(dp) :: sigma(3, 3), values(3), axes(3, 3), r(3, 3), theta, c, s, rotated(3)
+
+    !$omp parallel do default(none) shared(p, epsilon) private(i, k, sigma, values, axes, r, theta, c, s, &
+    !$omp rotated) schedule(static) if(p%n >= parallel_pairs)
+    do i = 1, p%n
+      sigma = to_matrix(p%stress(:, i))
+      do k = 1, 3
+        sigma(k, k) = sigma(k, k) - p%p(i)
+      end do
+      if (p%dim == 2) then
+        ! tan 2 theta = 2 sigma_xy / (sigma_xx - sigma_yy)
+        theta = 0.5_dp * atan2(2.0_dp * sigma(1, 2), sigma(1, 1) - sigma(2, 2))
+        c = cos(theta)
+        s = sin(theta)
+        rotated(1) = c * c * sigma(1, 1) + 2.0_dp * c * s * sigma(1, 2) + s * s * sigma(2, 2)
+        rotated(2) = s * s * sigma(1, 1) - 2.0_dp * c * s * sigma(1, 2) + c * c * sigma(2, 2)
+        rotated(1:2) = -epsilon * max(rotated(1:2), 0.0_dp) / p%rho(i)**2
+        p%artificial(:, i) = 0.0_dp
+        p%artificial(1, i) = c * c * rotated(1) + s * s * rotated(2)
+        p%artificial(2, i) = s * s * rotated(1) + c * c * rotated(2)
+        p%artificial(4, i) = c * s * (rotated(1) - rotated(2))
+      else
+        call principal_axes(sigma, values, axes)
+        values = -epsilon * max(values, 0.0_dp) / p%rho(i)**2
+        r = matmul(axes, matmul(reshape([values(1), 0.0_dp, 0.0_dp, 0.0_dp, values(2), 0.0_dp, &
+          0.0_dp, 0.0_dp, values(3)], [3, 3]), transpose(axes)))
+        p%artificial(:, i) = [r(1, 1), r(2, 2), r(3, 3), r(1, 2), r(2, 3), r(3, 1)]
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine compute_artificial_stress
 
   !> dx_i/dt = v_i + epsilon sum_j m_j / rho_ij (v_j - v_i) W_ij  (Monaghan 1989).
   subroutine xsph_velocity(pairs, epsilon, p)
@@ -66,7 +238,7 @@ contains
 
     dim = p%dim
     !$omp parallel do default(none) shared(pairs, epsilon, p, dim) private(i, j, k, correction) &
-    !$omp schedule(static)
+    !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       correction = 0.0_dp
       do k = pairs%start(i), pairs%start(i + 1) - 1

@@ -4,10 +4,13 @@
 !> then kicks and drifts
 !>   v_{n+1/2} = v_{n-1/2} + (dt_{n-1} + dt_n)/2 a_n,   x_{n+1} = x_n + dt_n v_{n+1/2}.
 !> With a fixed step this is exactly the Liu & Liu scheme (first step: v_{1/2} = v_0 + dt/2 a_0).
-!> Energy, and density when it is integrated (continuity), follow the same pattern.
+!> Energy, the deviatoric stress, and density when it is integrated (continuity), follow the same
+!> pattern. Fixed (clamped) particles keep zero velocity. The caller returns the predicted and
+!> the kicked stress to the yield surface after each of these stages.
 module leapfrog
   use kinds, only: dp
-  use particles, only: particles_t
+  use parallel_config, only: parallel_light, parallel_pairs
+  use particles, only: particles_t, type_fixed
   implicit none
   private
   public :: start_leapfrog, predict, kick, drift
@@ -24,6 +27,10 @@ contains
     p%a = 0.0_dp
     p%de = 0.0_dp
     p%drho = 0.0_dp
+    if (p%strength) then
+      p%stress_half = p%stress
+      p%stress_rate = 0.0_dp
+    end if
   end subroutine start_leapfrog
 
   subroutine predict(p, dt_previous, integrate_density)
@@ -34,11 +41,12 @@ contains
     real(dp) :: half
 
     half = 0.5_dp * dt_previous
-    !$omp parallel do default(none) shared(p, half, integrate_density) private(i) schedule(static)
+    !$omp parallel do default(none) shared(p, half, integrate_density) private(i) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
-      p%v(:, i) = p%v_half(:, i) + half * p%a(:, i)
+      if (p%ptype(i) /= type_fixed) p%v(:, i) = p%v_half(:, i) + half * p%a(:, i)
       p%e(i) = p%e_half(i) + half * p%de(i)
       if (integrate_density) p%rho(i) = p%rho_half(i) + half * p%drho(i)
+      if (p%strength) p%stress(:, i) = p%stress_half(:, i) + half * p%stress_rate(:, i)
     end do
     !$omp end parallel do
   end subroutine predict
@@ -51,11 +59,12 @@ contains
     real(dp) :: span
 
     span = 0.5_dp * (dt_previous + dt)
-    !$omp parallel do default(none) shared(p, span, integrate_density) private(i) schedule(static)
+    !$omp parallel do default(none) shared(p, span, integrate_density) private(i) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
-      p%v_half(:, i) = p%v_half(:, i) + span * p%a(:, i)
+      if (p%ptype(i) /= type_fixed) p%v_half(:, i) = p%v_half(:, i) + span * p%a(:, i)
       p%e_half(i) = p%e_half(i) + span * p%de(i)
       if (integrate_density) p%rho_half(i) = p%rho_half(i) + span * p%drho(i)
+      if (p%strength) p%stress_half(:, i) = p%stress_half(:, i) + span * p%stress_rate(:, i)
     end do
     !$omp end parallel do
   end subroutine kick
@@ -67,7 +76,7 @@ contains
     logical, intent(in) :: use_x_dot
     integer :: i
 
-    !$omp parallel do default(none) shared(p, dt, use_x_dot) private(i) schedule(static)
+    !$omp parallel do default(none) shared(p, dt, use_x_dot) private(i) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       if (use_x_dot) then
         p%x(:, i) = p%x(:, i) + dt * p%x_dot(:, i)

@@ -2,6 +2,7 @@
 module time_step
   use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
   use kinds, only: dp
+  use parallel_config, only: parallel_light, parallel_pairs
   use particles, only: particles_t
   use strings, only: to_text
   implicit none
@@ -19,7 +20,7 @@ contains
     real(dp) :: speed, accel, limit
 
     limit = huge(1.0_dp)
-    !$omp parallel do default(none) shared(p) private(i, speed, accel) reduction(min:limit) schedule(static)
+    !$omp parallel do default(none) shared(p) private(i, speed, accel) reduction(min:limit) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       speed = p%c(i) + sqrt(sum(p%v(:, i)**2))
       if (speed > 0.0_dp) limit = min(limit, p%h(i) / speed)

@@ -29,15 +29,15 @@ module h5part_writer
     integer :: steps = 0
     real(dp) :: time = 0.0_dp
     integer :: threads = 1
-    real(dp) :: wall(6) = 0.0_dp   !< search, density, forces, update, output, total
+    real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
     integer :: counters(3) = 0     !< global searches, insertion sorts, radix sorts
   end type run_record_t
 
   character(len=*), parameter :: code_version = 'pysph-fortran 0.1.0'
   character(len=*), parameter :: counter_names(3) = [character(len=24) :: 'search_global', &
     'search_insertion_sorts', 'search_radix_sorts']
-  character(len=*), parameter :: wall_names(6) = [character(len=12) :: 'wall_search', 'wall_density', &
-    'wall_forces', 'wall_update', 'wall_output', 'wall_total']
+  character(len=*), parameter :: wall_names(7) = [character(len=12) :: 'wall_search', 'wall_density', &
+    'wall_forces', 'wall_update', 'wall_output', 'wall_total', 'wall_stress']
 
 contains
 

@@ -4,6 +4,7 @@
 !> scans the 3^d cells around its own.
 module cell_list
   use kinds, only: dp, i8
+  use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t, grow
   implicit none
   private
@@ -69,7 +70,7 @@ contains
     ! One pass: each thread scans a contiguous range of particles into its own buffer; rows are
     ! then copied into place, so the list is the same for any thread count.
     !$omp parallel default(none) shared(x, h, kappa, origin, side, cells, dim, cell_start, members, &
-    !$omp counts, pairs, n) private(thread, threads, first, last, buffer, used, i, k, count)
+    !$omp counts, pairs, n) private(thread, threads, first, last, buffer, used, i, k, count) if(n >= parallel_pairs)
     thread = 0
     threads = 1
     !$ thread = omp_get_thread_num()

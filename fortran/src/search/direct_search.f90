@@ -2,6 +2,7 @@
 !> A pair (i, j) is kept when r_ij < kappa h_ij with h_ij = (h_i + h_j)/2.
 module direct_search
   use kinds, only: dp
+  use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
   use kernel, only: kernel_support, kernel_w_dwdr
   implicit none
@@ -26,7 +27,7 @@ contains
 
     ! Pass 1 counts each row, pass 2 fills it: rows are then independent and in j order.
     !$omp parallel do default(none) shared(x, h, n, dim, kappa, counts) private(i, j, r2, reach, count) &
-    !$omp schedule(dynamic, 64)
+    !$omp schedule(dynamic, 64) if(n >= parallel_pairs)
     do i = 1, n
       count = 0
       do j = 1, n
@@ -54,7 +55,7 @@ contains
       allocate (pairs%neighbour(pairs%n_entries), pairs%w(pairs%n_entries), pairs%dwdx(dim, pairs%n_entries))
 
     !$omp parallel do default(none) shared(x, h, n, dim, kappa, pairs) private(i, j, k, r2, reach) &
-    !$omp schedule(dynamic, 64)
+    !$omp schedule(dynamic, 64) if(n >= parallel_pairs)
     do i = 1, n
       k = pairs%start(i)
       do j = 1, n
@@ -86,7 +87,7 @@ contains
     dim = size(x, 1)
     dx = 0.0_dp
     !$omp parallel do default(none) shared(x, h, kernel_id, pairs, dim) private(i, j, k, dx, r, w, dwdr) &
-    !$omp schedule(static)
+    !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)

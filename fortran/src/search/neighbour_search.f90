@@ -3,6 +3,7 @@
 !> particle order for the caller to apply) and then `search_pairs`.
 module neighbour_search
   use kinds, only: dp, i8
+  use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
   use kernel, only: kernel_support
   use direct_search, only: find_pairs_direct, fill_kernel_values
@@ -133,7 +134,7 @@ contains
 
     drift = 0.0_dp
     !$omp parallel do default(none) shared(state, x, h, kappa) private(i) reduction(max:drift) &
-    !$omp schedule(static)
+    !$omp schedule(static) if(size(x, 2) >= parallel_light)
     do i = 1, size(x, 2)
       drift = max(drift, sqrt(sum((x(:, i) - state%x_at_search(:, i))**2)) + &
         0.5_dp * kappa * max(h(i) - state%h_at_search(i), 0.0_dp))

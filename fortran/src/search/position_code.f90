@@ -11,6 +11,7 @@
 !> h_ij = (h_i + h_j)/2, are the pairs.
 module position_code
   use kinds, only: dp, i8
+  use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t, grow
   use sorting, only: insertion_sort, radix_sort
   implicit none
@@ -59,7 +60,7 @@ contains
     do d = 1, dim
       grid%boxes(d) = int((upper(d) - grid%origin(d)) / side, i8) + 1
     end do
-    !$omp parallel do default(none) shared(x, grid, codes, dim) private(i, b) schedule(static)
+    !$omp parallel do default(none) shared(x, grid, codes, dim) private(i, b) schedule(static) if(size(x, 2) >= parallel_light)
     do i = 1, size(x, 2)
       b = 0
       b(1:dim) = box_index(x(1:dim, i), grid)
@@ -161,7 +162,7 @@ contains
     group_start(n_groups + 1) = n + 1
 
     !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, group_start, n_groups, &
-    !$omp start, candidates, n) private(thread, threads, first_group, last_group, buffer, used, g, i, k)
+    !$omp start, candidates, n) private(thread, threads, first_group, last_group, buffer, used, g, i, k) if(n >= parallel_pairs)
     thread = 0
     threads = 1
     !$ thread = omp_get_thread_num()
@@ -328,7 +329,7 @@ contains
     dim = size(x, 1)
     allocate (counts(n), inside(max(start(n + 1) - 1, 0)))
     !$omp parallel do default(none) shared(x, h, kappa, start, candidates, counts, inside, n, dim) &
-    !$omp private(i, j, k, count, reach, r2) schedule(static)
+    !$omp private(i, j, k, count, reach, r2) schedule(static) if(n >= parallel_pairs)
     do i = 1, n
       count = 0
       do k = start(i), start(i + 1) - 1
@@ -360,7 +361,7 @@ contains
     end if
 
     !$omp parallel do default(none) shared(start, candidates, inside, pairs, n) private(i, k, count) &
-    !$omp schedule(static)
+    !$omp schedule(static) if(n >= parallel_pairs)
     do i = 1, n
       count = pairs%start(i)
       do k = start(i), start(i + 1) - 1

@@ -12,7 +12,8 @@ module particle_setup
   use strings, only: to_text
   use case_type, only: case_t, generator_settings_t, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file
-  use particles, only: particles_t, allocate_particles, type_real
+  use particles, only: particles_t, allocate_particles, type_real, type_fixed
+  use material_models, only: has_strength
   implicit none
   private
   public :: create_particles
@@ -54,7 +55,8 @@ contains
       total = total + count
     end do
 
-    call allocate_particles(p, total, dim, 0, 0)
+    call allocate_particles(p, total, dim, any(has_strength(case%materials%model)), &
+      case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), 0)
     next = 0
     do g = 1, size(case%generators)
       associate (gen => case%generators(g))
@@ -74,8 +76,10 @@ contains
           p%e(next) = gen%energy
           p%h(next) = h
           p%id(next) = next
-          p%ptype(next) = type_real
+          p%ptype(next) = merge(type_fixed, type_real, gen%fixed)
           p%material(next) = gen%material_index
+          p%spacing(next) = gen%spacing
+          if (gen%fixed) p%v(1:dim, next) = 0.0_dp
         end do
       end associate
     end do

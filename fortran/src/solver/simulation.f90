@@ -12,8 +12,10 @@ module simulation
   use pair_list, only: pair_list_t
   use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
   use density, only: summation_density, continuity_rate
-  use material_models, only: update_material_state
-  use forces, only: momentum_and_energy, xsph_velocity
+  use material_models, only: update_material_state, stress_rates, return_mapping
+  use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
+  use mirror_walls, only: wall_pairs_t, build_wall_pairs, reflect_escapers
+  use stress_tensor, only: von_mises_stress
   use leapfrog, only: start_leapfrog, predict, kick, drift
   use time_step, only: cfl_time_step, find_non_finite
   use h5part_writer, only: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, &
@@ -25,13 +27,14 @@ module simulation
   public :: simulation_synchronise, simulation_is_finished, field_names
 
   integer, parameter :: phase_search = 1, phase_density = 2, phase_forces = 3, phase_update = 4, &
-    phase_output = 5, phase_total = 6
+    phase_output = 5, phase_total = 6, phase_stress = 7
 
   type :: simulation_t
     type(case_t) :: case
     type(particles_t) :: p
     type(pair_list_t) :: pairs
     type(search_state_t) :: search
+    type(wall_pairs_t) :: wall_pairs
     integer, allocatable :: order(:)   !< new particle order from the last global search
     type(h5part_file_t) :: output
     logical :: has_output = .false.
@@ -46,7 +49,7 @@ module simulation
     logical :: ready = .false.         !< particles exist: the run can step and write frames
     logical :: failed = .false.
     character(len=:), allocatable :: failure
-    real(dp) :: wall(6) = 0.0_dp
+    real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
     integer(i8) :: clock_start = 0
   end type simulation_t
 
@@ -78,12 +81,30 @@ contains
     end if
     if (sim%case%run%dt > 0.0_dp) then
       sim%dt_floor = 1.0e-6_dp * sim%case%run%dt
+      call check_fixed_step(sim, error)
+      if (allocated(error)) return
     else
       sim%dt_floor = 1.0e-6_dp * cfl_time_step(sim%p, sim%case%run%cfl)
     end if
     if (sim%case%run%dt_min > 0.0_dp) sim%dt_floor = sim%case%run%dt_min
     call write_frame(sim, error)
   end subroutine simulation_init
+
+  !> A fixed time step above the stable limit min h / (c + |v|) (Courant number 1) is refused,
+  !> unless the case asks to run unstable for a stability study.
+  subroutine check_fixed_step(sim, error)
+    type(simulation_t), intent(in) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: limit
+
+    if (sim%case%run%allow_unstable) return
+    limit = cfl_time_step(sim%p, 1.0_dp)
+    if (sim%case%run%dt > limit) then
+      call fatal_error(error, status_case_error, sim%case%path // ': &run: dt = ' // to_text(sim%case%run%dt) // &
+        ' exceeds the stable limit ' // to_text(limit) // ' s (min h/(c + |v|), or sqrt(h/|a|), at t = 0); ' // &
+        'use a smaller dt, the CFL step (dt = 0, cfl < 1), or allow_unstable = .true. for a stability study')
+    end if
+  end subroutine check_fixed_step
 
   !> Evaluate all rates at the current time (idempotent until the next step moves particles).
   subroutine simulation_synchronise(sim, error)
@@ -97,11 +118,13 @@ contains
     continuity = sim%case%sph%density == density_continuity
     t0 = clock()
     call predict(sim%p, sim%dt_previous, continuity)
+    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, sim%p%stress, .false.)
     call add_time(sim, phase_update, t0)
     call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
       sim%order, reorder)
     if (reorder) call reorder_particles(sim%p, sim%order)
     call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
+    call build_wall_pairs(sim%case%walls, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%pairs, sim%wall_pairs)
     call add_time(sim, phase_search, t0)
     if (sim%case%sph%search_check) then
       report = compare_with_direct(sim%pairs, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%p%id)
@@ -113,13 +136,20 @@ contains
     end if
     select case (sim%case%sph%density)
     case (density_summation)
-      call summation_density(sim%pairs, sim%p%mass, sim%p%h, sim%case%sph%kernel, sim%p%dim, sim%p%rho)
+      call summation_density(sim%pairs, sim%wall_pairs, sim%p%mass, sim%p%h, sim%case%sph%kernel, sim%p%dim, &
+        sim%p%rho)
     case (density_continuity)
-      call continuity_rate(sim%pairs, sim%p%mass, sim%p%v, sim%p%drho)
+      call continuity_rate(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p%mass, sim%p%v, sim%p%drho)
     end select
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
-    call momentum_and_energy(sim%pairs, sim%case%sph, sim%p)
+    if (sim%p%strength) then
+      call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p)
+      call stress_rates(sim%case%materials, sim%p)
+      if (size(sim%p%artificial, 2) > 0) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
+    end if
+    call add_time(sim, phase_stress, t0)
+    call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%walls, sim%case%sph, sim%case%sph%kernel, sim%p)
     call add_time(sim, phase_forces, t0)
     report = find_non_finite(sim%p)
     if (len(report) > 0) then
@@ -165,12 +195,14 @@ contains
     t0 = clock()
     continuity = sim%case%sph%density == density_continuity
     call kick(sim%p, sim%dt_previous, dt, continuity)
+    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, sim%p%stress_half, .true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
       call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
       call drift(sim%p, dt, .true.)
     else
       call drift(sim%p, dt, .false.)
     end if
+    if (size(sim%case%walls) > 0) call reflect_escapers(sim%case%walls, sim%p%x, sim%p%v, sim%p%v_half)
     call add_time(sim, phase_update, t0)
     sim%dt = dt
     sim%dt_previous = dt
@@ -271,7 +303,7 @@ contains
   subroutine write_frame(sim, error)
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
-    character(len=8), allocatable :: real_names(:)
+    character(len=16), allocatable :: real_names(:)
     character(len=8), parameter :: int_names(3) = [character(len=8) :: 'id', 'type', 'material']
     real(dp), allocatable :: real_fields(:, :)
     integer, allocatable :: int_fields(:, :)
@@ -286,7 +318,7 @@ contains
       end do
     end if
     if (.not. sim%has_output) return
-    real_names = field_names(sim%p%dim)
+    real_names = field_names(sim%p%dim, sim%p%strength)
     allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, 3))
     do k = 1, size(real_names)
       call simulation_field(sim, trim(real_names(k)), real_fields(:, k), error)
@@ -324,14 +356,26 @@ contains
     call h5part_write_run(sim%output, record, error)
   end subroutine write_run_record
 
-  !> Names of the real per-particle fields written to each frame.
-  function field_names(dim) result(names)
+  !> Names of the real per-particle fields written to each frame: solids add the deviatoric
+  !> stress components the dimension uses, the von Mises stress and the plastic strain.
+  function field_names(dim, strength) result(names)
     integer, intent(in) :: dim
-    character(len=8), allocatable :: names(:)
-    character(len=8), parameter :: position(3) = [character(len=8) :: 'x', 'y', 'z']
-    character(len=8), parameter :: velocity(3) = [character(len=8) :: 'vx', 'vy', 'vz']
+    logical, intent(in) :: strength
+    character(len=16), allocatable :: names(:)
+    character(len=16), parameter :: position(3) = [character(len=16) :: 'x', 'y', 'z']
+    character(len=16), parameter :: velocity(3) = [character(len=16) :: 'vx', 'vy', 'vz']
 
-    names = [position(1:dim), velocity(1:dim), [character(len=8) :: 'rho', 'p', 'e', 'h', 'mass', 'c']]
+    names = [position(1:dim), velocity(1:dim), [character(len=16) :: 'rho', 'p', 'e', 'h', 'mass', 'c']]
+    if (.not. strength) return
+    select case (dim)
+    case (1)
+      names = [names, [character(len=16) :: 'sxx']]
+    case (2)
+      names = [names, [character(len=16) :: 'sxx', 'syy', 'szz', 'sxy']]
+    case default
+      names = [names, [character(len=16) :: 'sxx', 'syy', 'szz', 'sxy', 'syz', 'szx']]
+    end select
+    names = [names, [character(len=16) :: 'von_mises', 'plastic_strain']]
   end function field_names
 
   !> One field of the synchronised state, in particle-id order (ids are 1..n), as reals.
@@ -384,11 +428,49 @@ contains
       values(sim%p%id) = real(sim%p%ptype, dp)
     case ('material')
       values(sim%p%id) = real(sim%case%materials(sim%p%material)%id, dp)
+    case ('sxx', 'syy', 'szz', 'sxy', 'syz', 'szx', 'von_mises', 'plastic_strain')
+      if (.not. sim%p%strength) then
+        call fatal_error(error, status_case_error, "field '" // name // "' exists only with a solid material")
+        return
+      end if
+      call solid_field(sim, name, values)
     case default
       call fatal_error(error, status_case_error, "unknown field '" // name // "'; fields: x y z vx vy vz " // &
         "rho p e h mass c id type material")
     end select
   end subroutine simulation_field
+
+  subroutine solid_field(sim, name, values)
+    type(simulation_t), intent(in) :: sim
+    character(len=*), intent(in) :: name
+    real(dp), intent(inout) :: values(:)
+    integer :: i, component
+
+    select case (name)
+    case ('von_mises')
+      do i = 1, sim%p%n
+        values(sim%p%id(i)) = von_mises_stress(sim%p%stress(:, i))
+      end do
+    case ('plastic_strain')
+      values(sim%p%id) = sim%p%plastic_strain
+    case default
+      select case (name)
+      case ('sxx')
+        component = 1
+      case ('syy')
+        component = 2
+      case ('szz')
+        component = 3
+      case ('sxy')
+        component = 4
+      case ('syz')
+        component = 5
+      case default
+        component = 6
+      end select
+      values(sim%p%id) = sim%p%stress(component, :)
+    end select
+  end subroutine solid_field
 
   integer(i8) function clock()
     call system_clock(clock)

@@ -5,10 +5,11 @@ module particles
   implicit none
   private
   public :: particles_t, allocate_particles, reorder_particles
-  public :: type_real, type_virtual
+  public :: type_real, type_virtual, type_fixed
 
   integer, parameter :: type_real = 1      !< an ordinary particle
   integer, parameter :: type_virtual = 2   !< a wall (virtual) particle, for the boundary issues
+  integer, parameter :: type_fixed = 3     !< held in place (a clamp); its stress still evolves
 
   type :: particles_t
     integer :: n = 0
@@ -20,16 +21,25 @@ module particles
     real(dp), allocatable :: v_half(:, :), e_half(:), rho_half(:)
     real(dp), allocatable :: a(:, :), de(:), drho(:), x_dot(:, :)
     integer, allocatable :: id(:), ptype(:), material(:)
-    ! Solids and granular models (later issues): deviatoric stress (xx, yy, zz, xy, yz, zx) and
-    ! per-model history variables; zero-sized unless a model needs them.
-    real(dp), allocatable :: stress(:, :), history(:, :)
+    real(dp), allocatable :: spacing(:)   !< initial particle spacing (artificial stress reference)
+    ! Solids: deviatoric stress (xx, yy, zz, xy, yz, zx) at t_n, at the half step and its rate,
+    ! the velocity gradient, equivalent plastic strain and the artificial stress; per-model
+    ! history variables. All zero-sized unless a material of the case needs them.
+    real(dp), allocatable :: stress(:, :), stress_half(:, :), stress_rate(:, :)
+    real(dp), allocatable :: grad_v(:, :, :)
+    real(dp), allocatable :: plastic_strain(:)
+    real(dp), allocatable :: artificial(:, :)
+    real(dp), allocatable :: history(:, :)
+    logical :: strength = .false.
   end type particles_t
 
 contains
 
-  subroutine allocate_particles(p, n, dim, n_stress, n_history)
+  subroutine allocate_particles(p, n, dim, strength, artificial_stress, n_history)
     type(particles_t), intent(out) :: p
-    integer, intent(in) :: n, dim, n_stress, n_history
+    integer, intent(in) :: n, dim, n_history
+    logical, intent(in) :: strength, artificial_stress
+    integer :: n_solid
 
     p%n = n
     p%dim = dim
@@ -37,12 +47,25 @@ contains
     allocate (p%mass(n), p%rho(n), p%p(n), p%e(n), p%h(n), p%c(n))
     allocate (p%e_half(n), p%rho_half(n), p%de(n), p%drho(n))
     allocate (p%id(n), p%ptype(n), p%material(n))
-    allocate (p%stress(n_stress, n), p%history(n_history, n))
+    p%strength = strength
+    n_solid = 0
+    if (strength) n_solid = n
+    allocate (p%spacing(n))
+    allocate (p%stress(6, n_solid), p%stress_half(6, n_solid), p%stress_rate(6, n_solid))
+    allocate (p%grad_v(3, 3, n_solid), p%plastic_strain(n_solid))
+    if (artificial_stress) then
+      allocate (p%artificial(6, n_solid))
+    else
+      allocate (p%artificial(6, 0))
+    end if
+    allocate (p%history(n_history, n))
     p%x = 0.0_dp; p%v = 0.0_dp; p%v_half = 0.0_dp; p%a = 0.0_dp; p%x_dot = 0.0_dp
     p%mass = 0.0_dp; p%rho = 0.0_dp; p%p = 0.0_dp; p%e = 0.0_dp; p%h = 0.0_dp; p%c = 0.0_dp
     p%e_half = 0.0_dp; p%rho_half = 0.0_dp; p%de = 0.0_dp; p%drho = 0.0_dp
     p%id = 0; p%ptype = type_real; p%material = 1
-    p%stress = 0.0_dp; p%history = 0.0_dp
+    p%spacing = 0.0_dp
+    p%stress = 0.0_dp; p%stress_half = 0.0_dp; p%stress_rate = 0.0_dp; p%grad_v = 0.0_dp
+    p%plastic_strain = 0.0_dp; p%artificial = 0.0_dp; p%history = 0.0_dp
   end subroutine allocate_particles
 
   !> Put old particle order(k) in place k, for every field (neighbours close in memory after a
@@ -69,7 +92,15 @@ contains
     p%id = p%id(order)
     p%ptype = p%ptype(order)
     p%material = p%material(order)
-    if (size(p%stress, 1) > 0) p%stress = p%stress(:, order)
+    p%spacing = p%spacing(order)
+    if (p%strength) then
+      p%stress = p%stress(:, order)
+      p%stress_half = p%stress_half(:, order)
+      p%stress_rate = p%stress_rate(:, order)
+      p%grad_v = p%grad_v(:, :, order)
+      p%plastic_strain = p%plastic_strain(order)
+      if (size(p%artificial, 2) > 0) p%artificial = p%artificial(:, order)
+    end if
     if (size(p%history, 1) > 0) p%history = p%history(:, order)
   end subroutine reorder_particles
 

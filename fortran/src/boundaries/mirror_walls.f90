@@ -1,0 +1,173 @@
+!> Rigid frictionless walls by mirror particles. A particle near a wall plane interacts with the
+!> mirror images of itself and of its neighbours: position reflected across the plane, the
+!> normal velocity component reversed (no penetration, free slip) and the stress reflected,
+!> sigma' = M sigma M with M = I - 2 n n^T, so the wall carries exactly the normal traction
+!> of a symmetric continuation (the "mirror bar" of the Taylor test). No extra search is needed:
+!> if j' is within reach of i, j is too, because i and j lie on the same side of the plane.
+!> A particle that still crosses a wall is reflected back with its normal velocity reversed.
+module mirror_walls
+  use kinds, only: dp
+  use parallel_config, only: parallel_light, parallel_pairs
+  use case_type, only: wall_settings_t
+  use pair_list, only: pair_list_t
+  use kernel, only: kernel_support, kernel_w_dwdr
+  implicit none
+  private
+  public :: wall_pairs_t, build_wall_pairs, mirror_vector, mirror_tensor, reflect_escapers
+
+  !> Pairs (i, mirror of j across wall k), in rows by i like pair_list_t.
+  type :: wall_pairs_t
+    integer :: n_entries = 0
+    integer, allocatable :: start(:), neighbour(:), wall(:)
+    real(dp), allocatable :: w(:), dwdx(:, :)
+  end type wall_pairs_t
+
+contains
+
+  pure function mirror_vector(wall, v, dim) result(mirrored)
+    type(wall_settings_t), intent(in) :: wall
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: v(dim)
+    real(dp) :: mirrored(dim)
+
+    mirrored = v - 2.0_dp * dot_product(v, wall%normal(1:dim)) * wall%normal(1:dim)
+  end function mirror_vector
+
+  !> M t M for a symmetric tensor in (xx, yy, zz, xy, yz, zx) form.
+  pure function mirror_tensor(wall, t) result(mirrored)
+    type(wall_settings_t), intent(in) :: wall
+    real(dp), intent(in) :: t(6)
+    real(dp) :: mirrored(6)
+    real(dp) :: m(3, 3), a(3, 3), r(3, 3)
+    integer :: k
+
+    m = 0.0_dp
+    do k = 1, 3
+      m(k, k) = 1.0_dp
+    end do
+    m = m - 2.0_dp * spread(wall%normal, 2, 3) * spread(wall%normal, 1, 3)
+    a = reshape([t(1), t(4), t(6), t(4), t(2), t(5), t(6), t(5), t(3)], [3, 3])
+    r = matmul(m, matmul(a, m))
+    mirrored = [r(1, 1), r(2, 2), r(3, 3), r(1, 2), r(2, 3), r(3, 1)]
+  end function mirror_tensor
+
+  subroutine build_wall_pairs(walls, x, h, kernel_id, pairs, wall_pairs)
+    type(wall_settings_t), intent(in) :: walls(:)
+    real(dp), intent(in) :: x(:, :), h(:)
+    integer, intent(in) :: kernel_id
+    type(pair_list_t), intent(in) :: pairs
+    type(wall_pairs_t), intent(inout) :: wall_pairs
+    integer :: n, dim, i, pass, count, k, total
+    integer, allocatable :: counts(:)
+    real(dp) :: kappa, h_max
+
+    n = size(x, 2)
+    dim = size(x, 1)
+    kappa = kernel_support(kernel_id)
+    h_max = 0.0_dp
+    if (n > 0) h_max = maxval(h)
+    allocate (counts(n))
+    if (allocated(wall_pairs%start)) deallocate (wall_pairs%start)
+    allocate (wall_pairs%start(n + 1))
+    do pass = 1, 2
+      !$omp parallel do default(none) shared(walls, x, h, kernel_id, pairs, wall_pairs, counts, kappa, &
+      !$omp h_max, n, dim, pass) private(i, count) schedule(dynamic, 64) if(n >= parallel_pairs)
+      do i = 1, n
+        if (pass == 1) then
+          call scan_mirrors(i, walls, x, h, kernel_id, pairs, kappa, h_max, dim, count)
+          counts(i) = count
+        else
+          call scan_mirrors(i, walls, x, h, kernel_id, pairs, kappa, h_max, dim, count, wall_pairs, &
+            wall_pairs%start(i))
+        end if
+      end do
+      !$omp end parallel do
+      if (pass == 1) then
+        wall_pairs%start(1) = 1
+        do i = 1, n
+          wall_pairs%start(i + 1) = wall_pairs%start(i) + counts(i)
+        end do
+        total = wall_pairs%start(n + 1) - 1
+        wall_pairs%n_entries = total
+        if (allocated(wall_pairs%neighbour)) then
+          if (size(wall_pairs%neighbour) < total .or. size(wall_pairs%dwdx, 1) /= dim) &
+            deallocate (wall_pairs%neighbour, wall_pairs%wall, wall_pairs%w, wall_pairs%dwdx)
+        end if
+        if (.not. allocated(wall_pairs%neighbour)) then
+          k = max(total + total / 4, 16)
+          allocate (wall_pairs%neighbour(k), wall_pairs%wall(k), wall_pairs%w(k), wall_pairs%dwdx(dim, k))
+        end if
+      end if
+    end do
+  end subroutine build_wall_pairs
+
+  !> Mirror images of i itself and of its neighbours within reach of i, for every wall near i.
+  subroutine scan_mirrors(i, walls, x, h, kernel_id, pairs, kappa, h_max, dim, count, wall_pairs, first)
+    integer, intent(in) :: i, kernel_id, dim
+    type(wall_settings_t), intent(in) :: walls(:)
+    real(dp), intent(in) :: x(:, :), h(:), kappa, h_max
+    type(pair_list_t), intent(in) :: pairs
+    integer, intent(out) :: count
+    type(wall_pairs_t), intent(inout), optional :: wall_pairs
+    integer, intent(in), optional :: first
+    integer :: w_index, k, j, slot
+    real(dp) :: distance, image(3), dx(3), r, h_ij, w, dwdr
+
+    count = 0
+    do w_index = 1, size(walls)
+      distance = dot_product(x(1:dim, i) - walls(w_index)%point(1:dim), walls(w_index)%normal(1:dim))
+      if (distance >= 0.5_dp * kappa * (h(i) + h_max)) cycle
+      do k = pairs%start(i) - 1, pairs%start(i + 1) - 1
+        if (k == pairs%start(i) - 1) then
+          j = i
+        else
+          j = pairs%neighbour(k)
+        end if
+        image(1:dim) = x(1:dim, j) - 2.0_dp * dot_product(x(1:dim, j) - walls(w_index)%point(1:dim), &
+          walls(w_index)%normal(1:dim)) * walls(w_index)%normal(1:dim)
+        dx(1:dim) = x(1:dim, i) - image(1:dim)
+        r = sqrt(sum(dx(1:dim)**2))
+        h_ij = 0.5_dp * (h(i) + h(j))
+        if (r >= kappa * h_ij) cycle
+        count = count + 1
+        if (present(wall_pairs)) then
+          slot = first + count - 1
+          call kernel_w_dwdr(kernel_id, dim, r, h_ij, w, dwdr)
+          wall_pairs%neighbour(slot) = j
+          wall_pairs%wall(slot) = w_index
+          wall_pairs%w(slot) = w
+          if (r > 0.0_dp) then
+            wall_pairs%dwdx(1:dim, slot) = dwdr * dx(1:dim) / r
+          else
+            wall_pairs%dwdx(1:dim, slot) = 0.0_dp
+          end if
+        end if
+      end do
+    end do
+  end subroutine scan_mirrors
+
+  !> Put back a particle that crossed a wall: mirror its position and its velocities.
+  subroutine reflect_escapers(walls, x, v, v_half)
+    type(wall_settings_t), intent(in) :: walls(:)
+    real(dp), intent(inout) :: x(:, :), v(:, :), v_half(:, :)
+    integer :: i, k, dim
+    real(dp) :: distance
+
+    dim = size(x, 1)
+    do k = 1, size(walls)
+      !$omp parallel do default(none) shared(walls, x, v, v_half, k, dim) private(i, distance) schedule(static) if(size(x, 2) >= parallel_light)
+      do i = 1, size(x, 2)
+        distance = dot_product(x(1:dim, i) - walls(k)%point(1:dim), walls(k)%normal(1:dim))
+        if (distance < 0.0_dp) then
+          x(1:dim, i) = x(1:dim, i) - 2.0_dp * distance * walls(k)%normal(1:dim)
+          if (dot_product(v_half(1:dim, i), walls(k)%normal(1:dim)) < 0.0_dp) &
+            v_half(1:dim, i) = mirror_vector(walls(k), v_half(1:dim, i), dim)
+          if (dot_product(v(1:dim, i), walls(k)%normal(1:dim)) < 0.0_dp) &
+            v(1:dim, i) = mirror_vector(walls(k), v(1:dim, i), dim)
+        end if
+      end do
+      !$omp end parallel do
+    end do
+  end subroutine reflect_escapers
+
+end module mirror_walls
