@@ -19,6 +19,7 @@ import math
 import os
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -314,6 +315,9 @@ def run_worker_once(spec: dict, threads: int, timeout: float) -> dict:
     result["threads_requested"] = threads
     result["wall_process_s"] = time.perf_counter() - t0
     result["loadavg_1min_before"] = load
+    if spec.get("snapshot") and "extension_file" in result and not str(
+            result["extension_file"]).startswith(spec["snapshot"]):
+        result["warning"] = f"imported {result['extension_file']}, not the snapshot"
     if kind_uses_threads(spec) and result.get("threads") != threads:
         result["warning"] = f"api_threads() = {result.get('threads')}, wanted {threads}"
     return result
@@ -350,14 +354,18 @@ def machine_info() -> dict:
     return info
 
 
-def extension_info() -> dict:
-    code = ("import json, hashlib, os, pysph_fortran, scipy; from pysph_fortran import _core;"
+def extension_info(snapshot: str | None = None) -> dict:
+    code = ("import sys; sys.path.insert(0, sys.argv[1]) if len(sys.argv) > 1 else None;"
+            "import json, hashlib, os, pysph_fortran, scipy; from pysph_fortran import _core;"
             "p = _core.__file__; print(json.dumps({'extension': p, 'mtime': os.path.getmtime(p),"
             "'sha256': hashlib.sha256(open(p, 'rb').read()).hexdigest(),"
             "'version': getattr(pysph_fortran, '__version__', None), 'scipy': scipy.__version__,"
-            "'api_time_search_doc': _core.pysph_api.api_time_search.__doc__.split(chr(10))[0]}))")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       cwd=tempfile.gettempdir())
+            "'package_dir': os.path.dirname(pysph_fortran.__file__),"
+            "'api_time_search_doc': _core.pysph_api.api_time_search.__doc__.split(chr(10))[0],"
+            "'api_time_resort_doc': (getattr(_core.pysph_api, 'api_time_resort', None).__doc__ or '')"
+            ".split(chr(10))[0] if hasattr(_core.pysph_api, 'api_time_resort') else None}))")
+    p = subprocess.run([sys.executable, "-c", code] + ([snapshot] if snapshot else []),
+                       capture_output=True, text=True, cwd=tempfile.gettempdir())
     if p.returncode != 0:
         return {"error": p.stderr.strip()[-1000:]}
     info = json.loads(p.stdout)
@@ -456,6 +464,36 @@ def resort_part(cfg, insertion_rate) -> list:
             log(f"  N={n:>8} sigma={sigma:<7} descents {desc:>8} footrule {footrule:.3g}: "
                 + ", ".join(parts) + ("" if "insertion" in sorts else ", insertion skipped"))
     return results
+
+
+def resort_summary(resort, lattice) -> dict:
+    """Per N: where insertion beats radix, whether 'auto' picked the faster, and the sort's
+    share of a whole full search."""
+    out = {"per_n": {}, "lines": []}
+    for n in sorted({r["n"] for r in resort if "sorts" in r}):
+        rows = sorted((r for r in resort if r["n"] == n and "sorts" in r), key=lambda r: r["sigma"])
+        full = find(lattice, "position_code radix", 1, n)
+        entry = {"insertion_faster_at_sigma": [], "auto_choices": [], "auto_picked_slower_at_sigma": []}
+        for r in rows:
+            so = r["sorts"]
+            ins, rad, auto = so.get("insertion"), so["radix"], so["auto"]
+            faster = "insertion" if ins and ins["seconds"] < rad["seconds"] else "radix"
+            if faster == "insertion":
+                entry["insertion_faster_at_sigma"].append(r["sigma"])
+            entry["auto_choices"].append({"sigma": r["sigma"], "descents": auto["descents"],
+                                          "used": auto["used"], "faster": faster})
+            if ins and auto["used"] != faster:
+                entry["auto_picked_slower_at_sigma"].append(r["sigma"])
+        entry["radix_seconds"] = min(r["sorts"]["radix"]["seconds"] for r in rows)
+        if full:
+            entry["radix_share_of_full_search"] = entry["radix_seconds"] / full["full"]
+        out["per_n"][str(n)] = entry
+        out["lines"].append(
+            f"N={n}: insertion faster than radix at sigma {entry['insertion_faster_at_sigma']}; "
+            f"auto picked the slower sort at sigma {entry['auto_picked_slower_at_sigma']}; radix "
+            f"re-sort {entry['radix_seconds'] * 1e3:.3g} ms"
+            + (f" = {100 * entry['radix_share_of_full_search']:.2g}% of a full search" if full else ""))
+    return out
 
 
 def table2_part(cfg) -> list:
@@ -663,41 +701,37 @@ def plot(data, out_dir: Path):
     ax_p.legend(fontsize=7, loc="lower left")
     ax_p.grid(True, which="both", alpha=0.3)
 
-    resort = data["resort"]
-    groups = []
-    for r in resort:
-        if (r["n"], r["sigma"]) not in groups:
-            groups.append((r["n"], r["sigma"]))
-    width = 0.38
-    for j, threads in enumerate(sorted({r["threads_requested"] for r in resort})):
-        for gi, (n, sigma) in enumerate(groups):
-            xpos = gi + (j - 0.5) * width
-            radix = find(resort, "resort radix", threads, n, sigma=sigma)
-            ins = find(resort, "resort insertion", threads, n, sigma=sigma)
-            if radix and ins:
-                ratio = ins["full"] / radix["full"]
-                ax_r.bar(xpos, ratio, width, color="tab:olive" if threads == 1 else "khaki",
-                         edgecolor="k", label=f"{threads} thread{'s' if threads > 1 else ''}"
-                         if gi == 0 or not ax_r.get_legend_handles_labels()[1].count(
-                             f"{threads} thread{'s' if threads > 1 else ''}") else None)
-                ax_r.text(xpos, ratio, f"{radix['full'] * 1e3:.3g} ms", rotation=90, ha="center",
-                          va="bottom", fontsize=6)
-            elif radix:
-                ax_r.text(xpos, 1.0, "insertion\nskipped", rotation=90, ha="center", va="bottom",
-                          fontsize=6)
-    ax_r.axhline(1.0, color="gray", lw=0.8)
-    ax_r.set_xticks(range(len(groups)))
-    ax_r.set_xticklabels([f"N={n:.0e}\nσ={s}" for n, s in groups], fontsize=7)
-    ax_r.set_ylim(bottom=0)
-    ax_r.set_ylabel("full search time, sort insertion / sort radix")
-    ax_r.set_title("Re-sort emulation (previous code order, moved by σ spacings)\n"
-                   "label: radix full-search time", fontsize=10)
-    handles, labels = ax_r.get_legend_handles_labels()
-    seen = {}
-    for hnd, lab in zip(handles, labels):
-        seen.setdefault(lab, hnd)
-    ax_r.legend(seen.values(), seen.keys(), fontsize=7)
-    ax_r.grid(True, axis="y", which="both", alpha=0.3)
+    resort = [r for r in data["resort"] if "sorts" in r]
+    sigmas = sorted({r["sigma"] for r in resort})
+    pos = {sg: i for i, sg in enumerate(sigmas)}
+    for n, ls in zip(sorted({r["n"] for r in resort}), ("-", "--", ":")):
+        rows = sorted((r for r in resort if r["n"] == n), key=lambda r: r["sigma"])
+        for sort, color, marker in (("insertion", "tab:olive", "v"), ("radix", "tab:green", "^"),
+                                    ("auto", "tab:orange", "o")):
+            pts = [(pos[r["sigma"]], r["sorts"][sort]["seconds"]) for r in rows if sort in r["sorts"]]
+            if not pts:
+                continue
+            ax_r.semilogy(*zip(*pts), ls, color=color, marker=marker, ms=4 if sort == "auto" else 6,
+                          label=f"sort {sort}, N={n:.0e}")
+            if sort == "auto":
+                for r in rows:
+                    v = r["sorts"].get("auto")
+                    if v:
+                        ax_r.annotate(v["used"][0].upper(), (pos[r["sigma"]], v["seconds"]),
+                                      textcoords="offset points", xytext=(4, 4), fontsize=6,
+                                      color="tab:orange")
+        full = find(lattice, "position_code radix", 1, n)
+        if full:
+            ax_r.axhline(full["full"], color="gray", ls=ls, lw=0.8,
+                         label=f"whole full search (radix), N={n:.0e}")
+    ax_r.set_xticks(range(len(sigmas)))
+    ax_r.set_xticklabels([f"{sg:g}" for sg in sigmas], fontsize=7, rotation=45)
+    ax_r.set_xlabel("motion since the last sort: Gaussian σ (lattice spacings; skin = 0.36)")
+    ax_r.set_ylabel("re-sort time (s), api_time_resort, 1 thread")
+    ax_r.set_title("Re-sort of the position codes after motion\n(auto: I = insertion used, "
+                   "R = radix used)", fontsize=10)
+    ax_r.legend(fontsize=6, loc="upper left")
+    ax_r.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"Neighbour search, {data['machine'].get('cpu_model', '?')}, "
                  f"nproc {data['machine'].get('nproc')}" + ("  [QUICK]" if data["quick"] else ""))
     fig.tight_layout()
@@ -745,6 +779,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="reduced set (N <= 1e5), under a minute")
     parser.add_argument("--out", type=Path, default=HERE / "results", help="output directory")
+    parser.add_argument("--no-snapshot", action="store_true",
+                        help="import the installed package live in every worker instead of a "
+                             "copy taken at the start (a rebuild during the run then mixes builds)")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
@@ -758,12 +795,12 @@ def main(argv=None) -> int:
     global CFG
     if quick:
         cfg = {"ns": [1000, 3000, 10000, 30000, 100000], "budget": 0.3, "max_repeats": 3,
-               "o_n2_limit": 1.5, "min_repeats": 2, "single_limit": 1.0, "resort_n": [10000], "resort_sigma": [0.0, 0.02, 0.3],
-               "resort_threads": [1], "table2": True, "table2_threads": [1], "n_b": 100000, "n_c": 100000}
+               "o_n2_limit": 1.5, "min_repeats": 2, "single_limit": 1.0, "resort_n": [10000, 100000],
+               "resort_sigma": [0.0, 0.001, 0.01, 0.1, 1.0], "table2": True, "table2_threads": [1], "n_b": 100000, "n_c": 100000}
     else:
         cfg = {"ns": [1000, 3000, 10000, 30000, 100000, 300000, 1000000], "budget": 1.5,
                "max_repeats": 10, "o_n2_limit": 20.0, "min_repeats": 3, "single_limit": 8.0, "resort_n": [100000, 1000000],
-               "resort_sigma": [0.0, 0.02, 0.1, 0.3, 1.0], "resort_threads": [1, 2],
+               "resort_sigma": [0.0, 1e-4, 3e-4, 0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0],
                "table2": True, "table2_threads": [1, 2], "n_b": 100000, "n_c": 1000000}
     CFG = cfg
     out_dir = args.out if args.out.is_absolute() else Path.cwd() / args.out
@@ -787,15 +824,25 @@ def main(argv=None) -> int:
                 "Python, numpy and the points; rss_before_mb is the value just before the timed "
                 "search). ru_maxrss_mb (getrusage RUSAGE_SELF) is recorded as well but on Linux it "
                 "carries over the parent's RSS at fork time across exec.",
-                "The API always searches from scratch and sets sorted_before = false, so sort "
-                "'auto' is radix there; the re-sort case is emulated by handing the search points "
-                "already in the code order of a previous search (computed here with the same grid "
-                "rule as the Fortran) and then moved.",
+                "api_time_search always searches from scratch (sorted_before = false), so its sort "
+                "'auto' is radix. The re-sort is measured separately with api_time_resort: codes "
+                "of x_before sorted (untimed), particles moved to x_after in that order, codes "
+                "recomputed and sorted (timed, one thread: both sorts are serial). Motion: "
+                "Gaussian displacement sigma (lattice spacings) of every particle.",
                 "Other jobs may share the CPU: compare ratios measured side by side.",
             ]}
-    data["extension_at_start"] = extension_info()
+    if not args.no_snapshot:
+        # Pin one build for the whole run: others may rebuild the installed package meanwhile.
+        live = extension_info()
+        if "package_dir" in live:
+            snap = tempfile.mkdtemp(prefix="pysph_bench_")
+            shutil.copytree(live["package_dir"], Path(snap) / "pysph_fortran",
+                            ignore=shutil.ignore_patterns("__pycache__"))
+            cfg["snapshot"] = snap
+    data["extension_at_start"] = extension_info(cfg.get("snapshot"))
     log(f"machine: {data['machine'].get('cpu_model')}, nproc {data['machine'].get('nproc')}")
-    log(f"extension: {data['extension_at_start'].get('extension')}")
+    log(f"extension: {data['extension_at_start'].get('extension')} "
+        f"(sha256 {data['extension_at_start'].get('sha256', '?')[:12]})")
 
     log("bandwidth (numpy copy of a 400 MB array):")
     bandwidth = run_worker({"kind": "bandwidth", "bytes": 400_000_000,
@@ -817,7 +864,7 @@ def main(argv=None) -> int:
                 rate = (r["n"] ** 2 / 4) / (r["full"] - radix["full"])
     data["insertion_shift_rate_per_s"] = rate
 
-    log("re-sort emulation (position code, points in a previous code order, then moved):")
+    log("re-sort after motion (api_time_resort, 1 thread):")
     data["resort"] = resort_part(cfg, rate)
 
     data["table2"] = []
@@ -825,6 +872,9 @@ def main(argv=None) -> int:
         log("thesis Table 2 (Taylor bar):")
         data["table2"] = table2_part(cfg)
 
+    data["resort_summary"] = resort_summary(data["resort"], lattice)
+    for line in data["resort_summary"]["lines"]:
+        log("  " + line)
     data["pair_count_agreement"] = derive(lattice, bandwidth)
     data["targets"] = targets(lattice, data["table2"], cfg["n_b"], cfg["n_c"])
     every = lattice + data["resort"] + [r for row in data["table2"] for r in row["runs"]]
@@ -833,8 +883,14 @@ def main(argv=None) -> int:
     if len(data["extension_stamps_seen"]) > 1:
         data["notes"].append("WARNING: workers loaded more than one build of the extension "
                              "(extension_stamp = mtime-size in each result).")
-    data["extension_at_end"] = extension_info()
-    if data["extension_at_end"].get("sha256") != data["extension_at_start"].get("sha256"):
+    data["extension_installed_at_end"] = extension_info()
+    if cfg.get("snapshot"):
+        data["notes"].append(
+            "Workers imported a copy of the installed package taken at the start "
+            f"(sha256 {data['extension_at_start'].get('sha256')}); the installed extension at the "
+            f"end had sha256 {data['extension_installed_at_end'].get('sha256')}.")
+        shutil.rmtree(cfg["snapshot"], ignore_errors=True)
+    elif data["extension_installed_at_end"].get("sha256") != data["extension_at_start"].get("sha256"):
         data["notes"].append("WARNING: the installed extension changed during the run.")
         log("WARNING: the installed extension changed during the run")
     data["elapsed_s"] = time.time() - t_start

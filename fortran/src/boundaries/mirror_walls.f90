@@ -4,6 +4,9 @@
 !> sigma' = M sigma M with M = I - 2 n n^T, so the wall carries exactly the normal traction
 !> of a symmetric continuation (the "mirror bar" of the Taylor test). No extra search is needed:
 !> if j' is within reach of i, j is too, because i and j lie on the same side of the plane.
+!> A wall only pushes: a particle interacts with its wall's mirror images while it moves toward
+!> the wall or presses on it (normal stress compressive). Otherwise the images would hold the
+!> material to the wall in tension, as if welded to its mirror half.
 !> A particle that still crosses a wall is reflected back with its normal velocity reversed.
 module mirror_walls
   use kinds, only: dp
@@ -51,9 +54,9 @@ contains
     mirrored = [r(1, 1), r(2, 2), r(3, 3), r(1, 2), r(2, 3), r(3, 1)]
   end function mirror_tensor
 
-  subroutine build_wall_pairs(walls, x, h, kernel_id, pairs, wall_pairs)
+  subroutine build_wall_pairs(walls, x, h, v, pressure, stress, kernel_id, pairs, wall_pairs)
     type(wall_settings_t), intent(in) :: walls(:)
-    real(dp), intent(in) :: x(:, :), h(:)
+    real(dp), intent(in) :: x(:, :), h(:), v(:, :), pressure(:), stress(:, :)
     integer, intent(in) :: kernel_id
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(inout) :: wall_pairs
@@ -70,15 +73,15 @@ contains
     if (allocated(wall_pairs%start)) deallocate (wall_pairs%start)
     allocate (wall_pairs%start(n + 1))
     do pass = 1, 2
-      !$omp parallel do default(none) shared(walls, x, h, kernel_id, pairs, wall_pairs, counts, kappa, &
-      !$omp h_max, n, dim, pass) private(i, count) schedule(dynamic, 64) if(n >= parallel_pairs)
+      !$omp parallel do default(none) shared(walls, x, h, v, pressure, stress, kernel_id, pairs, wall_pairs, &
+      !$omp counts, kappa, h_max, n, dim, pass) private(i, count) schedule(dynamic, 64) if(n >= parallel_pairs)
       do i = 1, n
         if (pass == 1) then
-          call scan_mirrors(i, walls, x, h, kernel_id, pairs, kappa, h_max, dim, count)
+          call scan_mirrors(i, walls, x, h, v, pressure, stress, kernel_id, pairs, kappa, h_max, dim, count)
           counts(i) = count
         else
-          call scan_mirrors(i, walls, x, h, kernel_id, pairs, kappa, h_max, dim, count, wall_pairs, &
-            wall_pairs%start(i))
+          call scan_mirrors(i, walls, x, h, v, pressure, stress, kernel_id, pairs, kappa, h_max, dim, count, &
+            wall_pairs, wall_pairs%start(i))
         end if
       end do
       !$omp end parallel do
@@ -102,21 +105,29 @@ contains
   end subroutine build_wall_pairs
 
   !> Mirror images of i itself and of its neighbours within reach of i, for every wall near i.
-  subroutine scan_mirrors(i, walls, x, h, kernel_id, pairs, kappa, h_max, dim, count, wall_pairs, first)
+  subroutine scan_mirrors(i, walls, x, h, v, pressure, stress, kernel_id, pairs, kappa, h_max, dim, count, &
+      wall_pairs, first)
     integer, intent(in) :: i, kernel_id, dim
     type(wall_settings_t), intent(in) :: walls(:)
-    real(dp), intent(in) :: x(:, :), h(:), kappa, h_max
+    real(dp), intent(in) :: x(:, :), h(:), v(:, :), pressure(:), stress(:, :), kappa, h_max
     type(pair_list_t), intent(in) :: pairs
     integer, intent(out) :: count
     type(wall_pairs_t), intent(inout), optional :: wall_pairs
     integer, intent(in), optional :: first
     integer :: w_index, k, j, slot
-    real(dp) :: distance, image(3), dx(3), r, h_ij, w, dwdr
+    real(dp) :: distance, image(3), dx(3), r, h_ij, w, dwdr, normal_stress, n(3)
 
     count = 0
     do w_index = 1, size(walls)
       distance = dot_product(x(1:dim, i) - walls(w_index)%point(1:dim), walls(w_index)%normal(1:dim))
       if (distance >= 0.5_dp * kappa * (h(i) + h_max)) cycle
+      ! In contact only while approaching the wall or pressing on it.
+      n = walls(w_index)%normal
+      normal_stress = -pressure(i)
+      if (size(stress, 2) > 0) normal_stress = normal_stress + stress(1, i) * n(1)**2 + stress(2, i) * n(2)**2 + &
+        stress(3, i) * n(3)**2 + 2.0_dp * (stress(4, i) * n(1) * n(2) + stress(5, i) * n(2) * n(3) + &
+        stress(6, i) * n(3) * n(1))
+      if (dot_product(v(1:dim, i), n(1:dim)) >= 0.0_dp .and. normal_stress >= 0.0_dp) cycle
       do k = pairs%start(i) - 1, pairs%start(i + 1) - 1
         if (k == pairs%start(i) - 1) then
           j = i

@@ -215,6 +215,8 @@ contains
     if (allocated(error)) return
     call get_real(context, table, 'artificial_stress_exponent', case%sph%artificial_stress_exponent, case, error)
     if (allocated(error)) return
+    call get_logical(context, table, 'gradient_correction', case%sph%gradient_correction, case, error)
+    if (allocated(error)) return
   end subroutine read_sph
 
   subroutine read_material(context, table, case, material, error)

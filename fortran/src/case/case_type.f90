@@ -44,6 +44,7 @@ module case_type
     real(dp) :: xsph_epsilon = 0.0_dp
     real(dp) :: artificial_stress = 0.0_dp
     real(dp) :: artificial_stress_exponent = 4.0_dp
+    logical :: gradient_correction = .false.
   end type sph_settings_t
 
   type :: material_settings_t

@@ -122,6 +122,8 @@ contains
             ge=0.0_dp, le=1.0_dp), &
       entry('sph', 'artificial_stress_exponent', kind_real, '-', '4', &
             'exponent n of f_ij = W_ij / W(spacing) in the artificial stress', gt=0.0_dp, le=16.0_dp), &
+      entry('sph', 'gradient_correction', kind_logical, '-', '.false.', &
+            'solids: correct the velocity gradient to be exact for linear fields (Randles & Libersky 1996)'), &
       entry('sph', 'xsph_epsilon', kind_real, '-', '0', 'XSPH velocity smoothing factor (Monaghan 1989)', &
             ge=0.0_dp, le=1.0_dp), &
       ! ---- &material: one group per material

@@ -149,45 +149,102 @@ contains
     de = de - 0.5_dp * p%mass(j) * dot_product(v_ij(1:dim), force(1:dim))
   end subroutine add_pair
 
-  !> L_i^ab = sum_j m_j / rho_j (v_j - v_i)^a dW_ij/dx_i^b, mirror images included.
-  subroutine velocity_gradient(pairs, wall_pairs, walls, p)
+  !> L_i^ab = sum_j m_j / rho_j (v_j - v_i)^a dW_ij/dx_i^b, mirror images included. With
+  !> `corrected`, L_i is multiplied by the inverse of M_i^cb = sum_j m_j/rho_j (x_j - x_i)^c
+  !> dW_ij/dx_i^b (Randles & Libersky 1996; Bonet & Lok 1999), which makes the gradient exact for
+  !> linear velocity fields also where the support is cut by a free surface: uncorrected, a
+  !> surface particle sees about half its tangential strain rate, which softens a plate in bending.
+  subroutine velocity_gradient(pairs, wall_pairs, walls, corrected, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(wall_settings_t), intent(in) :: walls(:)
+    logical, intent(in) :: corrected
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, a, b
-    real(dp) :: grad(3, 3), dv(3), weight
+    real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), weight, inverse(3, 3)
+    logical :: invertible
 
     dim = p%dim
     dv = 0.0_dp
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim) &
-    !$omp private(i, j, k, a, b, grad, dv, weight) schedule(static) if(p%n >= parallel_pairs)
+    dx = 0.0_dp
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim, corrected) &
+    !$omp private(i, j, k, a, b, grad, moment, dv, dx, weight, inverse, invertible) schedule(static)
     do i = 1, p%n
       grad = 0.0_dp
+      moment = 0.0_dp
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         weight = p%mass(j) / p%rho(j)
         dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
+        dx(1:dim) = p%x(1:dim, j) - p%x(1:dim, i)
         do b = 1, dim
           do a = 1, dim
             grad(a, b) = grad(a, b) + weight * dv(a) * pairs%dwdx(b, k)
+            moment(a, b) = moment(a, b) + weight * dx(a) * pairs%dwdx(b, k)
           end do
         end do
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
-        weight = p%mass(j) / p%rho(j)
-        dv(1:dim) = mirror_vector(walls(wall_pairs%wall(k)), p%v(1:dim, j), dim) - p%v(1:dim, i)
+        associate (wall => walls(wall_pairs%wall(k)))
+          weight = p%mass(j) / p%rho(j)
+          dv(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim) - p%v(1:dim, i)
+          dx(1:dim) = x_image(wall, p%x(1:dim, j), dim) - p%x(1:dim, i)
+        end associate
         do b = 1, dim
           do a = 1, dim
             grad(a, b) = grad(a, b) + weight * dv(a) * wall_pairs%dwdx(b, k)
+            moment(a, b) = moment(a, b) + weight * dx(a) * wall_pairs%dwdx(b, k)
           end do
         end do
       end do
+      if (corrected) then
+        call invert(moment, dim, inverse, invertible)
+        if (invertible) grad(1:dim, 1:dim) = matmul(grad(1:dim, 1:dim), inverse(1:dim, 1:dim))
+      end if
       p%grad_v(:, :, i) = grad
     end do
     !$omp end parallel do
   end subroutine velocity_gradient
+
+  !> Inverse of the leading dim x dim block; not invertible when nearly singular (a particle
+  !> with too few neighbours keeps its uncorrected gradient).
+  pure subroutine invert(m, dim, inverse, invertible)
+    real(dp), intent(in) :: m(3, 3)
+    integer, intent(in) :: dim
+    real(dp), intent(out) :: inverse(3, 3)
+    logical, intent(out) :: invertible
+    real(dp) :: det, scale
+
+    inverse = 0.0_dp
+    scale = maxval(abs(m(1:dim, 1:dim)))**dim
+    select case (dim)
+    case (1)
+      det = m(1, 1)
+      invertible = abs(det) > 1.0e-3_dp * scale
+      if (invertible) inverse(1, 1) = 1.0_dp / det
+    case (2)
+      det = m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)
+      invertible = abs(det) > 1.0e-3_dp * scale
+      if (invertible) inverse(1:2, 1:2) = reshape([m(2, 2), -m(2, 1), -m(1, 2), m(1, 1)], [2, 2]) / det
+    case default
+      det = m(1, 1) * (m(2, 2) * m(3, 3) - m(2, 3) * m(3, 2)) - m(1, 2) * (m(2, 1) * m(3, 3) - m(2, 3) * m(3, 1)) &
+        + m(1, 3) * (m(2, 1) * m(3, 2) - m(2, 2) * m(3, 1))
+      invertible = abs(det) > 1.0e-3_dp * scale
+      if (invertible) then
+        inverse(1, 1) = m(2, 2) * m(3, 3) - m(2, 3) * m(3, 2)
+        inverse(1, 2) = m(1, 3) * m(3, 2) - m(1, 2) * m(3, 3)
+        inverse(1, 3) = m(1, 2) * m(2, 3) - m(1, 3) * m(2, 2)
+        inverse(2, 1) = m(2, 3) * m(3, 1) - m(2, 1) * m(3, 3)
+        inverse(2, 2) = m(1, 1) * m(3, 3) - m(1, 3) * m(3, 1)
+        inverse(2, 3) = m(1, 3) * m(2, 1) - m(1, 1) * m(2, 3)
+        inverse(3, 1) = m(2, 1) * m(3, 2) - m(2, 2) * m(3, 1)
+        inverse(3, 2) = m(1, 2) * m(3, 1) - m(1, 1) * m(3, 2)
+        inverse(3, 3) = m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)
+        inverse = inverse / det
+      end if
+    end select
+  end subroutine invert
 
   !> Artificial stress R_i (Monaghan 2000; Gray et al. 2001): in the principal frame of the
   !> total stress, R^a'a' = -epsilon sigma^a'a' / rho^2 where sigma^a'a' > 0 (tension), else 0,

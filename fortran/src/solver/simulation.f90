@@ -124,7 +124,8 @@ contains
       sim%order, reorder)
     if (reorder) call reorder_particles(sim%p, sim%order)
     call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
-    call build_wall_pairs(sim%case%walls, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%pairs, sim%wall_pairs)
+    call build_wall_pairs(sim%case%walls, sim%p%x, sim%p%h, sim%p%v, sim%p%p, sim%p%stress, sim%case%sph%kernel, &
+      sim%pairs, sim%wall_pairs)
     call add_time(sim, phase_search, t0)
     if (sim%case%sph%search_check) then
       report = compare_with_direct(sim%pairs, sim%p%x, sim%p%h, sim%case%sph%kernel, sim%p%id)
@@ -144,7 +145,7 @@ contains
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
     if (sim%p%strength) then
-      call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p)
+      call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%walls, sim%case%sph%gradient_correction, sim%p)
       call stress_rates(sim%case%materials, sim%p)
       if (size(sim%p%artificial, 2) > 0) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
     end if
