@@ -290,10 +290,19 @@ contains
         write (unit, '(a)') '| `' // table(k)%name // '` | ' // table(k)%unit // ' | ' // default // &
           ' | ' // allowed_text(table(k)) // ' | ' // table(k)%help // ' |'
       else
-        write (unit, '(2x,a,t22,a,t34,a,t50,a)') table(k)%name, table(k)%unit, default, table(k)%help
-        write (unit, '(t50,a)') 'allowed: ' // allowed_text(table(k))
+        write (unit, '(a)') '  ' // padded(table(k)%name, 28) // padded(table(k)%unit, 10) // &
+          padded(default, 14) // table(k)%help
+        write (unit, '(a)') repeat(' ', 54) // 'allowed: ' // allowed_text(table(k))
       end if
     end do
   end subroutine describe_parameters
+
+  !> text followed by blanks up to `width`, and always at least two.
+  function padded(text, width) result(out)
+    character(len=*), intent(in) :: text
+    integer, intent(in) :: width
+    character(len=:), allocatable :: out
+    out = text // repeat(' ', max(2, width - len(text)))
+  end function padded
 
 end module parameters
