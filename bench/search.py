@@ -436,6 +436,42 @@ def lattice_part(ns, cfg) -> list:
     return results
 
 
+def merge_round(best: dict, new: dict) -> dict:
+    """Fold another round of the same configuration into `best`: the fastest full time (with its
+    repeats and load), the fastest local time, the largest RSS; every round's times kept."""
+    keep = {k: best[k] for k in ("label", "n") if k in best}
+    if "error" in new:
+        best.setdefault("round_errors", []).append(new["error"][-300:])
+        return best
+    if "error" in best:
+        errors = best.get("round_errors", []) + [best["error"][-300:]]
+        return dict(new, **keep, round_errors=errors, rounds_full=[new["full"]],
+                    rounds_local=[new["local"]])
+    rounds_full = best.get("rounds_full", [best["full"]]) + [new["full"]]
+    rounds_local = best.get("rounds_local", [best["local"]]) + [new["local"]]
+    rounds_load = best.get("rounds_loadavg", [best.get("loadavg_1min_before")]) + [
+        new.get("loadavg_1min_before")]
+    rss = max(best.get("rss_peak_mb", 0), new.get("rss_peak_mb", 0))
+    merged = dict(new, **keep) if new["full"] < best["full"] else best
+    merged.update(local=min(rounds_local), rounds_full=rounds_full, rounds_local=rounds_local,
+                  rounds_loadavg=rounds_load, rss_peak_mb=rss, rounds=len(rounds_full))
+    return merged
+
+
+def more_rounds(results: list, rounds: int, what: str) -> None:
+    """Run every configuration in `results` that ran (not skipped) rounds - 1 more times, in
+    passes over the whole list, so a burst of load from other jobs hits one round only."""
+    for k in range(2, rounds + 1):
+        log(f"{what}: round {k} of {rounds}")
+        for i, r in enumerate(results):
+            if "skipped" in r or "spec" not in r:
+                continue
+            new = run_worker(r["spec"], r["threads_requested"])
+            results[i] = merge_round(r, new)
+            log(f"  N={results[i].get('n'):>8} {r.get('label', ''):<24} {r['threads_requested']}T "
+                f"this round {fmt_result(new)}")
+
+
 def resort_part(cfg, insertion_rate) -> list:
     """Re-sort cost (api_time_resort, one thread: both sorts are serial) for each N and motion."""
     results = []
@@ -514,23 +550,28 @@ def table2_part(cfg) -> list:
                         "budget": cfg["budget"], "max_repeats": cfg["max_repeats"]}
                 r = run_worker(spec, threads)
                 r["label"] = label
+                r["n"] = setup["n"]
                 row["runs"].append(r)
                 log(f"    {label:<24} {threads}T {fmt_result(r)}")
-        for threads in (1, 2):
-            d = find(row["runs"], "direct", threads)
-            p = find(row["runs"], "position_code radix", threads)
-            c = find(row["runs"], "cell_list", threads)
-            if d and p:
-                row[f"ratio_full_{threads}T"] = d["full"] / p["full"]
-                row[f"ratio_local_{threads}T"] = d["full"] / p["local"]
-            if d and c:
-                row[f"ratio_cell_{threads}T"] = d["full"] / c["full"]
-        row["pairs_measured"] = (find(row["runs"], "direct", 1) or {}).get("n_pairs")
         rows.append(row)
-        log(f"    ratio direct/position code: full {row.get('ratio_full_1T', float('nan')):.1f} (1T),"
-            f" {row.get('ratio_full_2T', float('nan')):.1f} (2T); local alone "
-            f"{row.get('ratio_local_1T', float('nan')):.1f} (1T); thesis {ratio}")
+        table2_ratios(row)
     return rows
+
+
+def table2_ratios(row: dict) -> None:
+    for threads in (1, 2):
+        d = find(row["runs"], "direct", threads)
+        p = find(row["runs"], "position_code radix", threads)
+        c = find(row["runs"], "cell_list", threads)
+        if d and p:
+            row[f"ratio_full_{threads}T"] = d["full"] / p["full"]
+            row[f"ratio_local_{threads}T"] = d["full"] / p["local"]
+        if d and c:
+            row[f"ratio_cell_{threads}T"] = d["full"] / c["full"]
+    row["pairs_measured"] = (find(row["runs"], "direct", 1) or {}).get("n_pairs")
+    log(f"    N={row['n']}: ratio direct/position code: full {row.get('ratio_full_1T', float('nan')):.1f}"
+        f" (1T), {row.get('ratio_full_2T', float('nan')):.1f} (2T); local alone "
+        f"{row.get('ratio_local_1T', float('nan')):.1f} (1T); thesis {row['thesis_ratio']}")
 
 
 def find(results, label, threads, n=None, **match):
@@ -779,6 +820,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="reduced set (N <= 1e5), under a minute")
     parser.add_argument("--out", type=Path, default=HERE / "results", help="output directory")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="passes over the lattice and Table 2 configurations, best kept "
+                             "(default 3, --quick 1)")
     parser.add_argument("--no-snapshot", action="store_true",
                         help="import the installed package live in every worker instead of a "
                              "copy taken at the start (a rebuild during the run then mixes builds)")
@@ -798,10 +842,11 @@ def main(argv=None) -> int:
                "o_n2_limit": 1.5, "min_repeats": 2, "single_limit": 1.0, "resort_n": [10000, 100000],
                "resort_sigma": [0.0, 0.001, 0.01, 0.1, 1.0], "table2": True, "table2_threads": [1], "n_b": 100000, "n_c": 100000}
     else:
-        cfg = {"ns": [1000, 3000, 10000, 30000, 100000, 300000, 1000000], "budget": 1.5,
+        cfg = {"ns": [1000, 3000, 10000, 30000, 100000, 300000, 1000000], "budget": 2.0,
                "max_repeats": 10, "o_n2_limit": 20.0, "min_repeats": 3, "single_limit": 8.0, "resort_n": [100000, 1000000],
                "resort_sigma": [0.0, 1e-4, 3e-4, 0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0],
                "table2": True, "table2_threads": [1, 2], "n_b": 100000, "n_c": 1000000}
+    cfg["rounds"] = args.rounds if args.rounds else (1 if quick else 3)
     CFG = cfg
     out_dir = args.out if args.out.is_absolute() else Path.cwd() / args.out
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -829,7 +874,10 @@ def main(argv=None) -> int:
                 "of x_before sorted (untimed), particles moved to x_after in that order, codes "
                 "recomputed and sorted (timed, one thread: both sorts are serial). Motion: "
                 "Gaussian displacement sigma (lattice spacings) of every particle.",
-                "Other jobs may share the CPU: compare ratios measured side by side.",
+                "Other jobs may share the CPU: compare ratios measured side by side. The lattice "
+                "and Table 2 configurations run in `rounds` passes (each configuration once per "
+                "pass, in a fresh process); the fastest full time and the fastest local time over "
+                "the passes are kept (rounds_full / rounds_local / rounds_loadavg list them).",
             ]}
     if not args.no_snapshot:
         # Pin one build for the whole run: others may rebuild the installed package meanwhile.
@@ -853,6 +901,7 @@ def main(argv=None) -> int:
 
     log("lattice benchmark:")
     lattice = lattice_part(cfg["ns"], cfg)
+    more_rounds(lattice, cfg["rounds"], "lattice benchmark")
     data["lattice"] = lattice
 
     # Insertion-sort shift rate for predicting the re-sort runs: random order has ~N^2/4 shifts.
@@ -871,6 +920,10 @@ def main(argv=None) -> int:
     if cfg["table2"]:
         log("thesis Table 2 (Taylor bar):")
         data["table2"] = table2_part(cfg)
+        if cfg["rounds"] > 1:
+            for row in data["table2"]:
+                more_rounds(row["runs"], cfg["rounds"], f"Table 2, N={row['n']}")
+                table2_ratios(row)
 
     data["resort_summary"] = resort_summary(data["resort"], lattice)
     for line in data["resort_summary"]["lines"]:

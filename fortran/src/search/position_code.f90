@@ -211,7 +211,8 @@ contains
     integer(i8) :: box(3), lo(3), hi(3), plo(3), phi(3), by, bz, code_row
     integer :: run_first(max_rows), run_last(max_rows)
     integer(i8) :: run_y(max_rows), run_z(max_rows)
-    real(dp) :: radius, reach, r2, xi(3), hi_reach
+    real(dp) :: radius, reach, r2, xi(3), hi_reach, gap2, chord
+    integer(i8) :: xlo(1), xhi(1)
 
     dim = grid%dim
     ! Box indices of the group, from its code.
@@ -250,15 +251,25 @@ contains
       count = used
       do row = 1, n_rows
         if (run_y(row) < plo(2) .or. run_y(row) > phi(2) .or. run_z(row) < plo(3) .or. run_z(row) > phi(3)) cycle
+        ! The territory's chord through this row of boxes: the sphere is narrower in x for rows
+        ! away from the particle, so fewer boxes of the run need scanning.
+        gap2 = gap_to_box(xi(2), run_y(row), grid%origin(2), grid%box)**2 + &
+               gap_to_box(xi(3), run_z(row), grid%origin(3), grid%box)**2
+        if (dim < 3) gap2 = gap_to_box(xi(2), run_y(row), grid%origin(2), grid%box)**2
+        if (dim < 2) gap2 = 0.0_dp
+        if (gap2 >= radius * radius) cycle
+        chord = sqrt(radius * radius - gap2)
+        xlo = box_index([xi(1) - chord], grid)
+        xhi = box_index([xi(1) + chord], grid)
         ! The particle's boxes are a contiguous part of the run (codes ascend with bx).
         first = run_first(row)
         do while (first <= run_last(row))
-          if (iand(codes(first), axis_span - 1_i8) >= plo(1)) exit
+          if (iand(codes(first), axis_span - 1_i8) >= xlo(1)) exit
           first = first + 1
         end do
         last = run_last(row)
         do while (last >= first)
-          if (iand(codes(last), axis_span - 1_i8) <= phi(1)) exit
+          if (iand(codes(last), axis_span - 1_i8) <= xhi(1)) exit
           last = last - 1
         end do
         do while (used + (last - first + 1) > size(buffer))
@@ -295,6 +306,16 @@ contains
     end do
   end subroutine scan_box
 
+
+  !> Distance from coordinate c to box number b along one axis (0 inside the box).
+  pure real(dp) function gap_to_box(c, b, origin, box) result(gap)
+    real(dp), intent(in) :: c, origin, box
+    integer(i8), intent(in) :: b
+    real(dp) :: lower
+
+    lower = origin + real(b, dp) * box
+    gap = max(lower - c, c - (lower + box), 0.0_dp)
+  end function gap_to_box
 
   !> First index k with codes(k) >= key (size + 1 if none).
   pure integer function lower_bound(codes, key) result(first)
