@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """Neighbour-search benchmark: direct, cell list and position code against scipy's cKDTree.
 
-    python bench/search.py [--quick] [--out DIR]
+    python bench/search.py [--quick] [--out DIR] [--rounds K] [--no-snapshot]
 
 Every configuration (method, sort, N, thread count) runs in its own worker process (this script
 re-invoked with the hidden ``--worker`` option), so that OMP_NUM_THREADS is set before the
 extension is imported and each configuration's peak RSS is clean. Results go to
 DIR/search.json, DIR/search.png and DIR/search_table2.png (DIR defaults to bench/results next
-to this script). See bench/README.md for what is measured and the numbers of a full run.
+to this script, bench/results/quick with --quick). See bench/README.md for what is measured and the numbers of a full run.
 """
 
 from __future__ import annotations
@@ -819,7 +819,8 @@ def plot(data, out_dir: Path):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="reduced set (N <= 1e5), under a minute")
-    parser.add_argument("--out", type=Path, default=HERE / "results", help="output directory")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output directory (default bench/results, --quick bench/results/quick)")
     parser.add_argument("--rounds", type=int, default=None,
                         help="passes over the lattice and Table 2 configurations, best kept "
                              "(default 3, --quick 1)")
@@ -848,6 +849,8 @@ def main(argv=None) -> int:
                "table2": True, "table2_threads": [1, 2], "n_b": 100000, "n_c": 1000000}
     cfg["rounds"] = args.rounds if args.rounds else (1 if quick else 3)
     CFG = cfg
+    if args.out is None:
+        args.out = HERE / "results" / ("quick" if quick else "")
     out_dir = args.out if args.out.is_absolute() else Path.cwd() / args.out
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.time()
