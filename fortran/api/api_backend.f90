@@ -11,7 +11,7 @@ module api_backend
   use parameters, only: describe_parameters
   use kernel, only: kernel_w_dwdr, kernel_support, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
   use neighbour_search, only: search_state_t, search_settings_t, search_prepare, search_pairs, &
-    compare_with_direct, search_direct, search_cell_list, search_position_code
+    compare_with_direct, sorted, search_direct, search_cell_list, search_position_code
   use position_code, only: sort_auto, sort_insertion, sort_radix, candidates_to_pairs, code_grid_t, &
     compute_codes, sort_codes
   use kinds, only: i8
@@ -191,38 +191,10 @@ contains
     integer :: n, i, k, original, next
 
     n = size(x, 2)
-    status = status_ok
     start = 1
     n_entries = 0
-    select case (method)
-    case ('direct')
-      settings%method = search_direct
-    case ('cell_list')
-      settings%method = search_cell_list
-    case ('position_code')
-      settings%method = search_position_code
-    case default
-      status = status_case_error
-      return
-    end select
-    select case (kernel_name)
-    case ('quintic_spline')
-      settings%kernel = kernel_quintic_spline
-    case ('wendland_c2')
-      settings%kernel = kernel_wendland_c2
-    case default
-      settings%kernel = kernel_cubic_spline
-    end select
-    select case (sort)
-    case ('insertion')
-      settings%sort = sort_insertion
-    case ('radix')
-      settings%sort = sort_radix
-    case default
-      settings%sort = sort_auto
-    end select
-    settings%box_factor = box_factor
-    settings%skin_factor = skin_factor
+    call settings_from_names(method, kernel_name, sort, box_factor, skin_factor, settings, status)
+    if (status /= status_ok) return
 
     xs = x
     hs = h
@@ -249,12 +221,50 @@ contains
       start(original) = next
       k = place(original)
       row = order(pairs%neighbour(pairs%start(k):pairs%start(k + 1) - 1))
-      call sort_ascending(row)
+      row = sorted(row)
       neighbour(next:next + size(row) - 1) = row
       next = next + size(row)
     end do
     start(n + 1) = next
   end subroutine backend_find_pairs
+
+  !> Search settings from the names the API takes; status 2 for an unknown method.
+  subroutine settings_from_names(method, kernel_name, sort, box_factor, skin_factor, settings, status)
+    character(len=*), intent(in) :: method, kernel_name, sort
+    real(dp), intent(in) :: box_factor, skin_factor
+    type(search_settings_t), intent(out) :: settings
+    integer, intent(out) :: status
+
+    status = status_ok
+    select case (method)
+    case ('direct')
+      settings%method = search_direct
+    case ('cell_list')
+      settings%method = search_cell_list
+    case ('position_code')
+      settings%method = search_position_code
+    case default
+      status = status_case_error
+    end select
+    select case (kernel_name)
+    case ('quintic_spline')
+      settings%kernel = kernel_quintic_spline
+    case ('wendland_c2')
+      settings%kernel = kernel_wendland_c2
+    case default
+      settings%kernel = kernel_cubic_spline
+    end select
+    select case (sort)
+    case ('insertion')
+      settings%sort = sort_insertion
+    case ('radix')
+      settings%sort = sort_radix
+    case default
+      settings%sort = sort_auto
+    end select
+    settings%box_factor = box_factor
+    settings%skin_factor = skin_factor
+  end subroutine settings_from_names
 
   !> Time one search method on fixed points: `full` is a complete search from scratch (for the
   !> position code: codes, sort, reordering, candidates and the local search), `local` the
@@ -282,28 +292,8 @@ contains
     local = huge(1.0_dp)
     n_pairs = 0
     n_candidates = 0
-    select case (method)
-    case ('direct')
-      settings%method = search_direct
-    case ('cell_list')
-      settings%method = search_cell_list
-    case ('position_code')
-      settings%method = search_position_code
-    case default
-      status = status_case_error
-      return
-    end select
-    select case (sort)
-    case ('insertion')
-      settings%sort = sort_insertion
-    case ('radix')
-      settings%sort = sort_radix
-    case default
-      settings%sort = sort_auto
-    end select
-    settings%kernel = kernel_cubic_spline
-    settings%box_factor = box_factor
-    settings%skin_factor = skin_factor
+    call settings_from_names(method, 'cubic_spline', sort, box_factor, skin_factor, settings, status)
+    if (status /= status_ok) return
     allocate (v(size(x, 1), size(x, 2)))
     v = 0.0_dp
     do r = 1, max(repeats, 1)
@@ -393,21 +383,6 @@ contains
     if (len(report) > 0) status = 3
   end subroutine backend_check_pairs
 
-  subroutine sort_ascending(values)
-    integer, intent(inout) :: values(:)
-    integer :: i, j, key
-
-    do i = 2, size(values)
-      key = values(i)
-      j = i - 1
-      do while (j >= 1)
-        if (values(j) <= key) exit
-        values(j + 1) = values(j)
-        j = j - 1
-      end do
-      values(j + 1) = key
-    end do
-  end subroutine sort_ascending
 
   !> The real fields of a simulation's frames, blank-separated (x y vx vy rho ... ).
   subroutine backend_field_names(handle, names, status)

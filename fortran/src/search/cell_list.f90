@@ -5,7 +5,7 @@
 module cell_list
   use kinds, only: dp, i8
   use parallel_config, only: parallel_light, parallel_pairs
-  use pair_list, only: pair_list_t, grow
+  use pair_list, only: pair_list_t, grow, set_rows
   implicit none
   private
   public :: find_pairs_cell_list
@@ -27,12 +27,11 @@ contains
 
     n = size(x, 2)
     dim = size(x, 1)
-    pairs%n = n
-    if (allocated(pairs%start)) deallocate (pairs%start)
-    allocate (pairs%start(n + 1), counts(n))
-    pairs%start = 1
-    pairs%n_entries = 0
-    if (n == 0) return
+    allocate (counts(n))
+    if (n == 0) then
+      call set_rows(pairs, counts, dim)
+      return
+    end if
 
     origin = 0.0_dp
     upper = 0.0_dp
@@ -85,19 +84,7 @@ contains
     end do
     !$omp barrier
     !$omp single
-    pairs%start(1) = 1
-    do i = 1, n
-      pairs%start(i + 1) = pairs%start(i) + counts(i)
-    end do
-    pairs%n_entries = pairs%start(n + 1) - 1
-    if (allocated(pairs%neighbour)) then
-      if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
-        deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
-    end if
-    if (.not. allocated(pairs%neighbour)) then
-      k = max(pairs%n_entries + pairs%n_entries / 8, 1)
-      allocate (pairs%neighbour(k), pairs%w(k), pairs%dwdx(dim, k))
-    end if
+    call set_rows(pairs, counts, dim)
     !$omp end single
     if (last >= first) pairs%neighbour(pairs%start(first):pairs%start(last + 1) - 1) = buffer(1:used)
     !$omp end parallel

@@ -3,7 +3,7 @@
 module direct_search
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
-  use pair_list, only: pair_list_t
+  use pair_list, only: pair_list_t, set_rows
   use kernel, only: kernel_support, kernel_w_dwdr
   implicit none
   private
@@ -40,19 +40,7 @@ contains
     end do
     !$omp end parallel do
 
-    pairs%n = n
-    if (allocated(pairs%start)) deallocate (pairs%start)
-    allocate (pairs%start(n + 1))
-    pairs%start(1) = 1
-    do i = 1, n
-      pairs%start(i + 1) = pairs%start(i) + counts(i)
-    end do
-    pairs%n_entries = pairs%start(n + 1) - 1
-    if (allocated(pairs%neighbour)) then
-      if (size(pairs%neighbour) < pairs%n_entries) deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
-    end if
-    if (.not. allocated(pairs%neighbour)) &
-      allocate (pairs%neighbour(pairs%n_entries), pairs%w(pairs%n_entries), pairs%dwdx(dim, pairs%n_entries))
+    call set_rows(pairs, counts, dim)
 
     !$omp parallel do default(none) shared(x, h, n, dim, kappa, pairs) private(i, j, k, r2, reach) &
     !$omp schedule(dynamic, 64) if(n >= parallel_pairs)

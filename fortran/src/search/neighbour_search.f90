@@ -12,7 +12,7 @@ module neighbour_search
     candidates_to_pairs, sort_insertion, sort_radix
   implicit none
   private
-  public :: search_state_t, search_settings_t, search_prepare, search_pairs, compare_with_direct
+  public :: search_state_t, search_settings_t, search_prepare, search_pairs, compare_with_direct, sorted
   public :: search_direct, search_cell_list, search_position_code
 
   integer, parameter :: search_direct = 1, search_cell_list = 2, search_position_code = 3

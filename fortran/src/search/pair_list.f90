@@ -7,7 +7,7 @@ module pair_list
   use kinds, only: dp
   implicit none
   private
-  public :: pair_list_t, grow
+  public :: pair_list_t, grow, set_rows
 
   type :: pair_list_t
     integer :: n = 0                      !< particles
@@ -19,6 +19,34 @@ module pair_list
   end type pair_list_t
 
 contains
+
+  !> Row starts from row lengths, and room for the entries (kept between steps, grown by 1/8
+  !> more than needed so that small changes of the pair count do not reallocate).
+  subroutine set_rows(pairs, counts, dim)
+    type(pair_list_t), intent(inout) :: pairs
+    integer, intent(in) :: counts(:), dim
+    integer :: i, n, capacity
+
+    n = size(counts)
+    pairs%n = n
+    if (allocated(pairs%start)) then
+      if (size(pairs%start) /= n + 1) deallocate (pairs%start)
+    end if
+    if (.not. allocated(pairs%start)) allocate (pairs%start(n + 1))
+    pairs%start(1) = 1
+    do i = 1, n
+      pairs%start(i + 1) = pairs%start(i) + counts(i)
+    end do
+    pairs%n_entries = pairs%start(n + 1) - 1
+    if (allocated(pairs%neighbour)) then
+      if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
+        deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
+    end if
+    if (.not. allocated(pairs%neighbour)) then
+      capacity = max(pairs%n_entries + pairs%n_entries / 8, 1)
+      allocate (pairs%neighbour(capacity), pairs%w(capacity), pairs%dwdx(dim, capacity))
+    end if
+  end subroutine set_rows
 
   !> Double an integer buffer, keeping its contents (row buffers of the searches).
   subroutine grow(buffer)

@@ -12,7 +12,7 @@
 module position_code
   use kinds, only: dp, i8
   use parallel_config, only: parallel_light, parallel_pairs
-  use pair_list, only: pair_list_t, grow
+  use pair_list, only: pair_list_t, grow, set_rows
   use sorting, only: insertion_sort, radix_sort
   implicit none
   private
@@ -364,22 +364,7 @@ contains
     end do
     !$omp end parallel do
 
-    pairs%n = n
-    if (allocated(pairs%start)) deallocate (pairs%start)
-    allocate (pairs%start(n + 1))
-    pairs%start(1) = 1
-    do i = 1, n
-      pairs%start(i + 1) = pairs%start(i) + counts(i)
-    end do
-    pairs%n_entries = pairs%start(n + 1) - 1
-    if (allocated(pairs%neighbour)) then
-      if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
-        deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
-    end if
-    if (.not. allocated(pairs%neighbour)) then
-      count = pairs%n_entries + pairs%n_entries / 8
-      allocate (pairs%neighbour(count), pairs%w(count), pairs%dwdx(dim, count))
-    end if
+    call set_rows(pairs, counts, dim)
 
     !$omp parallel do default(none) shared(start, candidates, inside, pairs, n) private(i, k, count) &
     !$omp schedule(static) if(n >= parallel_pairs)

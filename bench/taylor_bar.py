@@ -1,0 +1,142 @@
+"""Benchmark: cost per time step of the 3D Taylor bar at the node counts of the thesis's Table 2
+(2203, 4636, 10503, 28135), with 1 and 2 OpenMP threads, split by phase (search, density,
+stress, forces, update), against the thesis's 3.42 s per step at 28135 nodes (2007 laptop,
+position code; goal here: 100x less) and an independent Python SPH framework's 7.9 us per
+particle-step on one core and 4.3 us on two (VALIDATION.md sect. 9; goal: 3x faster).
+
+    python bench/taylor_bar.py [--steps 60] [--out bench/results]
+
+Runs `sphsim` (the one next to this Python) on cases written from cases/taylor_bar_3d.nml with
+the spacing chosen for each node count; each run does --steps steps from the impact, so the
+bar is deforming plastically, and the per-step times are the solver's own phase timers.
+Writes taylor_bar.json and taylor_bar.png.
+"""
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+CASE = HERE.parent / "cases" / "taylor_bar_3d.nml"
+TABLE2 = {2203: 0.22, 4636: 0.49, 10503: 1.11, 28135: 3.42}   # thesis s/step, position code
+PEER_US = {1: 7.87, 2: 4.28}     # us per particle-step, independent Python SPH framework
+VOLUME = np.pi * 3.8e-3**2 * 25.4e-3
+PHASES = ("search", "density", "stress", "forces", "update", "output")
+
+
+def sphsim():
+    beside = Path(sys.executable).parent / "sphsim"
+    return str(beside) if beside.exists() else "sphsim"
+
+
+def run(nodes, threads, steps, folder):
+    import h5py
+
+    spacing = (VOLUME / nodes) ** (1.0 / 3.0)
+    text = CASE.read_text()
+    text = text.replace("spacing = 0.6333333333333333e-3", f"spacing = {spacing!r}")
+    text = text.replace("t_end = 9.0e-5", f"n_steps = {steps}")
+    text = text.replace("output_interval = 1.0e-5", "output_interval = 0.0")
+    case = folder / f"bar_{nodes}.nml"
+    case.write_text(text)
+    out = folder / f"bar_{nodes}_{threads}.h5"
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    subprocess.run([sphsim(), str(case), "-o", str(out), "--quiet"], check=True, env=env)
+    with h5py.File(out, "r") as f:
+        run_info = {k: (v.decode() if isinstance(v, bytes) else v.item() if hasattr(v, "item") else v)
+                    for k, v in f["run"].attrs.items()}
+        n = f["Step#0"]["x"].shape[0]
+    per_step = {phase: run_info[f"wall_{phase}"] / steps for phase in PHASES}
+    per_step["total"] = sum(per_step.values())
+    return {"nodes_target": nodes, "nodes": n, "spacing": spacing, "threads": threads, "steps": steps,
+            "seconds_per_step": per_step, "us_per_particle_step": 1e6 * per_step["total"] / n,
+            "status": run_info["status"]}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=60, help="time steps per run (default 60)")
+    parser.add_argument("--out", type=Path, default=HERE / "results", help="output folder")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for nodes in TABLE2:
+            for threads in (1, 2):
+                row = run(nodes, threads, args.steps, Path(tmp))
+                rows.append(row)
+                print(f"N={row['nodes']:6d} threads={threads}: {1e3 * row['seconds_per_step']['total']:8.2f} ms/step, "
+                      f"{row['us_per_particle_step']:.2f} us/particle-step", flush=True)
+    biggest = {r["threads"]: r for r in rows if r["nodes_target"] == 28135}
+    verdicts = {
+        "thesis_100x_at_28135": {
+            "thesis_s_per_step": TABLE2[28135],
+            "ours_s_per_step": {t: biggest[t]["seconds_per_step"]["total"] for t in biggest},
+            "speedup": {t: TABLE2[28135] / biggest[t]["seconds_per_step"]["total"] for t in biggest},
+            "pass": TABLE2[28135] / biggest[2]["seconds_per_step"]["total"] >= 100.0,
+        },
+        "peer_3x_per_particle_step": {
+            "peer_us": PEER_US,
+            "ours_us_at_28135": {t: biggest[t]["us_per_particle_step"] for t in biggest},
+            "speedup": {t: PEER_US[t] / biggest[t]["us_per_particle_step"] for t in biggest},
+            "pass": all(PEER_US[t] / biggest[t]["us_per_particle_step"] >= 3.0 for t in biggest),
+        },
+    }
+    result = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
+                          "cpu": _cpu_name()}, "runs": rows, "verdicts": verdicts}
+    (args.out / "taylor_bar.json").write_text(json.dumps(result, indent=1))
+    _plot(rows, args.out / "taylor_bar.png")
+    print(json.dumps(verdicts, indent=1))
+
+
+def _cpu_name():
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def _plot(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5))
+    for threads, hatch in ((1, ""), (2, "//")):
+        sel = [r for r in rows if r["threads"] == threads]
+        x = np.arange(len(sel)) + (0.0 if threads == 1 else 0.4)
+        bottom = np.zeros(len(sel))
+        for phase, color in zip(PHASES, plt.cm.tab10.colors):
+            values = np.array([1e3 * r["seconds_per_step"][phase] for r in sel])
+            left.bar(x, values, 0.38, bottom=bottom, color=color, hatch=hatch,
+                     label=phase if threads == 1 else None, edgecolor="k", linewidth=0.3)
+            bottom += values
+        right.loglog([r["nodes"] for r in sel], [r["us_per_particle_step"] for r in sel], "o-",
+                     label=f"pysph-fortran, {threads} thread{'s' if threads > 1 else ''}")
+        right.axhline(PEER_US[threads], ls="--", color="C1" if threads == 1 else "C2",
+                      label=f"Python SPH framework, {threads} thread{'s' if threads > 1 else ''}")
+    nodes = [r["nodes"] for r in rows if r["threads"] == 1]
+    left.set_xticks(np.arange(len(nodes)) + 0.2, [str(n) for n in nodes])
+    left.set_xlabel("particles (left bar 1 thread, hatched 2 threads)")
+    left.set_ylabel("ms per time step")
+    left.set_title("Taylor bar: time per step by phase")
+    left.legend()
+    right.set_xlabel("particles")
+    right.set_ylabel("us per particle-step")
+    right.set_title("cost per particle-step")
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
