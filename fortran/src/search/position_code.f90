@@ -101,16 +101,17 @@ contains
       call radix_sort(codes, order)
       used = sort_radix
     case default
-      ! Insertion sort moves each out-of-place key past about N^((d-1)/d) others (a box change
-      ! along the slowest axis of the code), so it beats radix only with very few descents
-      ! (measured by bench/search.py); it also gives up after 8 N moves and radix takes over.
+      ! Insertion sort moves each out-of-place key past up to N^((d-1)/d) others (a box change
+      ! along the slowest axis of the code): bench/search.py measured it up to 20x faster than
+      ! radix under slow motion and far slower once most particles change boxes, with the
+      ! crossover near 20 N^(1/d) descents. It also gives up after 8 N moves (radix takes over).
       used = sort_radix
       if (previous_sorted) then
         descents = 0
         do k = 2, size(codes)
           if (codes(k) < codes(k - 1)) descents = descents + 1
         end do
-        if (real(descents, dp) <= 2.0_dp * real(size(codes), dp)**(1.0_dp / dim)) then
+        if (real(descents, dp) <= 20.0_dp * real(size(codes), dp)**(1.0_dp / dim)) then
           call insertion_sort(codes, order, budget=8_i8 * size(codes) + 64_i8, completed=completed)
           if (completed) then
             used = sort_insertion
