@@ -176,13 +176,19 @@ contains
         j = pairs%neighbour(k)
         weight = p%mass(j) / p%rho(j)
         dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
-        dx(1:dim) = p%x(1:dim, j) - p%x(1:dim, i)
         do b = 1, dim
           do a = 1, dim
             grad(a, b) = grad(a, b) + weight * dv(a) * pairs%dwdx(b, k)
-            moment(a, b) = moment(a, b) + weight * dx(a) * pairs%dwdx(b, k)
           end do
         end do
+        if (corrected) then
+          dx(1:dim) = p%x(1:dim, j) - p%x(1:dim, i)
+          do b = 1, dim
+            do a = 1, dim
+              moment(a, b) = moment(a, b) + weight * dx(a) * pairs%dwdx(b, k)
+            end do
+          end do
+        end if
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)

@@ -13,7 +13,7 @@ module kernel
   use kinds, only: dp
   implicit none
   private
-  public :: kernel_support, kernel_w, kernel_w_dwdr
+  public :: kernel_support, kernel_w, kernel_w_dwdr, cubic_spline_w_dwdr
   public :: kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
 
   integer, parameter :: kernel_cubic_spline = 1, kernel_quintic_spline = 2, kernel_wendland_c2 = 3
@@ -58,6 +58,15 @@ contains
       call cubic_spline(dim, r / h, h, w, dwdr)
     end select
   end subroutine kernel_w_dwdr
+
+  !> The cubic spline alone, for loops that choose the kernel once.
+  pure subroutine cubic_spline_w_dwdr(dim, r, h, w, dwdr)
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: r, h
+    real(dp), intent(out) :: w, dwdr
+
+    call cubic_spline(dim, r / h, h, w, dwdr)
+  end subroutine cubic_spline_w_dwdr
 
   pure subroutine cubic_spline(dim, q, h, w, dwdr)
     integer, intent(in) :: dim
