@@ -14,7 +14,7 @@ module simulation_handles
 
 contains
 
-  integer function new_handle() result(handle)
+  recursive integer function new_handle() result(handle)
     type(slot_t), allocatable :: grown(:)
     integer :: k
 
