@@ -24,18 +24,10 @@ from .case import Case
 from .errors import CaseError, SimulationError, _text, load_api, raise_for_status
 from .results import Results
 
-__all__ = ["Simulation", "run", "FIELDS"]
+__all__ = ["Simulation", "run"]
 
-#: Every field name the solver knows, in state() order.
-FIELDS = ("x", "y", "z", "vx", "vy", "vz", "rho", "p", "e", "h", "mass", "c",
-          "id", "type", "material")
+#: Integer fields (returned as int32); the real fields depend on the case (see Simulation.fields).
 _INTEGER_FIELDS = ("id", "type", "material")
-
-
-def fields_for_dimension(dimension: int) -> tuple:
-    """The fields that exist in *dimension* (``x``/``vx`` only in 1-D, etc.)."""
-    skip = {"y", "vy", "z", "vz"} if dimension == 1 else {"z", "vz"} if dimension == 2 else set()
-    return tuple(f for f in FIELDS if f not in skip)
 
 
 class Simulation:

@@ -161,3 +161,18 @@ def test_without_artificial_stress_the_rings_fragment(api, tmp_path):
     pieces_left, pieces_right, isolated = ring_components(api, results)
     print(f"without artificial stress: {pieces_left} + {pieces_right} pieces, {isolated} isolated particles")
     assert pieces_left > 1 or pieces_right > 1 or isolated > 0
+
+
+def test_solid_fields_in_the_state_and_the_frames(tmp_path):
+    case = bouncing_bar()
+    case.run.update(t_end=1.0e-6)
+    with pf.Simulation(case, out=tmp_path / "bar.h5") as sim:
+        sim.advance(5)
+        state = sim.state()
+        assert {"sxx", "syy", "szz", "sxy", "von_mises", "plastic_strain"} <= set(state)
+        assert "syz" not in state                   # plane strain: no out-of-plane shear
+        vm = np.sqrt(1.5 * (state["sxx"] ** 2 + state["syy"] ** 2 + state["szz"] ** 2) + 3.0 * state["sxy"] ** 2)
+        np.testing.assert_allclose(state["von_mises"], vm, rtol=1e-12, atol=1e-6)
+        assert np.abs(state["sxx"]).max() > 0.0     # the impact has loaded the bar
+    with pf.Results(tmp_path / "bar.h5") as results:
+        assert "von_mises" in results.frame(-1)
