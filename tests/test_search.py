@@ -178,3 +178,11 @@ def test_reordering_keeps_fields_attached_to_particles(cases, tmp_path):
     for name in ("x", "y", "vx", "vy", "rho", "e"):
         np.testing.assert_allclose(last_c[name], last_d[name], rtol=1e-9, atol=1e-12, err_msg=name)
     assert coded.run_info["search_global"] >= 1
+
+
+@pytest.mark.parametrize("box", [0.05, 0.5, 1.5, 4.0])
+def test_position_code_exact_for_any_box_size(api, box):
+    rng = np.random.default_rng(21)
+    x = rng.random((3, 300))
+    h = 0.04 * (1.0 + rng.random(300))
+    assert pair_rows(api, "position_code", x, h, box=box) == brute_force(x, h)
