@@ -79,7 +79,10 @@ contains
       if (size(order) /= n) deallocate (order)
     end if
     if (.not. allocated(order)) allocate (order(n))
-    call compute_codes(x, settings%box_factor * h_max, state%grid, state%codes)
+    ! Boxes no smaller than 1/30 of the territory radius, so that a territory spans at most
+    ! 61 x 61 rows of boxes: scan_box holds the rows of one box group in a fixed table.
+    call compute_codes(x, max(settings%box_factor, (kernel_support(settings%kernel) + settings%skin_factor) &
+      / 30.0_dp) * h_max, state%grid, state%codes)
     call sort_codes(state%codes, order, settings%sort, state%sorted_before .and. state%valid, size(x, 1), used)
     if (used == sort_insertion) state%insertion_sorts = state%insertion_sorts + 1
     if (used == sort_radix) state%radix_sorts = state%radix_sorts + 1

@@ -207,7 +207,7 @@ contains
     integer, intent(inout) :: start(:)
     integer, allocatable, intent(inout) :: buffer(:)
     integer, intent(inout) :: used
-    integer, parameter :: max_rows = 4096
+    integer, parameter :: max_rows = 4096   !< 61 x 61 rows: neighbour_search keeps boxes >= radius/30
     integer :: dim, i, j, row, n_rows, count, reach_boxes(3), first, last
     integer(i8) :: box(3), lo(3), hi(3), plo(3), phi(3), by, bz, code_row
     integer :: run_first(max_rows), run_last(max_rows)
