@@ -5,6 +5,7 @@ position code; goal here: 100x less) and an independent Python SPH framework's 7
 particle-step on one core and 4.3 us on two (VALIDATION.md sect. 9; goal: 3x faster).
 
     python bench/taylor_bar.py [--steps 60] [--out bench/results]
+    python bench/taylor_bar.py --accuracy      # full runs at 4636, 10503, 28135 nodes: L/L0, R/R0
 
 Runs `sphsim` (the one next to this Python) on cases written from cases/taylor_bar_3d.nml with
 the spacing chosen for each node count; each run does --steps steps from the impact, so the
@@ -59,12 +60,82 @@ def run(nodes, threads, steps, folder):
             "status": run_info["status"]}
 
 
+def accuracy(out_folder, threads=2):
+    """Full runs (90 us, the bar has stopped by 50 us) at three resolutions: final length L/L0,
+    foot radius R/R0 (outer particle surfaces: centre +- spacing/2) and peak plastic strain,
+    against VALIDATION.md sect. 4 (L/L0 0.74-0.78, converging)."""
+    import h5py
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for nodes in (4636, 10503, 28135):
+            spacing = (VOLUME / nodes) ** (1.0 / 3.0)
+            text = CASE.read_text().replace("spacing = 0.6333333333333333e-3", f"spacing = {spacing!r}")
+            case = Path(tmp) / f"bar_{nodes}.nml"
+            case.write_text(text)
+            out = Path(tmp) / f"bar_{nodes}.h5"
+            subprocess.run([sphsim(), str(case), "-o", str(out), "--quiet"], check=True,
+                           env=dict(os.environ, OMP_NUM_THREADS=str(threads)))
+            with h5py.File(out, "r") as f:
+                frames = sorted((k for k in f if k.startswith("Step#")), key=lambda k: int(k[5:]))
+                first, last = f[frames[0]], f[frames[-1]]
+                length = lambda g: g["z"][:].max() - g["z"][:].min() + spacing
+                radius = lambda g: np.hypot(g["x"][:], g["y"][:]).max() + 0.5 * spacing
+                row = {"nodes_target": nodes, "nodes": int(first["x"].shape[0]), "spacing": spacing,
+                       "across": 7.6e-3 / spacing,
+                       "L_over_L0": float(length(last) / length(first)),
+                       "R_over_R0": float(radius(last) / radius(first)),
+                       "peak_plastic_strain": float(last["plastic_strain"][:].max()),
+                       "steps": int(f["run"].attrs["steps"]), "wall_s": float(f["run"].attrs["wall_total"])}
+            rows.append(row)
+            print(f"N={row['nodes']:6d} ({row['across']:.1f} across): L/L0 = {row['L_over_L0']:.4f}, "
+                  f"R/R0 = {row['R_over_R0']:.3f}, peak plastic strain {row['peak_plastic_strain']:.3f}, "
+                  f"{row['steps']} steps in {row['wall_s']:.0f} s", flush=True)
+    finest = rows[-1]["L_over_L0"]
+    result = {"runs": rows, "reference": "VALIDATION.md sect. 4: L/L0 0.74-0.78 and converging",
+              "finest_in_range": 0.74 <= finest <= 0.78,
+              "converging": all(a["L_over_L0"] > b["L_over_L0"] for a, b in zip(rows, rows[1:]))}
+    (out_folder / "taylor_bar_accuracy.json").write_text(json.dumps(result, indent=1))
+    plot_accuracy(result, out_folder / "taylor_bar_accuracy.png")
+    print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=1))
+
+
+def plot_accuracy(result, path):
+    """L/L0 and R/R0 against particles across the diameter, with the reference band and the
+    independent SPH code's values of VALIDATION.md sect. 4."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    across = [r["across"] for r in result["runs"]]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    left.plot(across, [r["L_over_L0"] for r in result["runs"]], "o-", label="pysph-fortran")
+    left.plot([8, 16, 24], [0.785, 0.771, 0.762], "s--", label="independent SPH code (VALIDATION.md)")
+    left.axhspan(0.74, 0.78, color="0.85", label="target band 0.74-0.78")
+    left.set_xlabel("particles across the diameter")
+    left.set_ylabel("final length L/L0")
+    left.legend(fontsize=8)
+    right.plot(across, [r["R_over_R0"] for r in result["runs"]], "o-", label="pysph-fortran")
+    right.plot([8, 16, 24], [1.65, 1.88, 1.98], "s--", label="independent SPH code")
+    right.set_xlabel("particles across the diameter")
+    right.set_ylabel("final foot radius R/R0")
+    right.legend(fontsize=8)
+    fig.suptitle("Taylor bar, 220 m/s, von Mises steel: convergence with resolution")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=60, help="time steps per run (default 60)")
     parser.add_argument("--out", type=Path, default=HERE / "results", help="output folder")
+    parser.add_argument("--accuracy", action="store_true",
+                        help="instead of timing, run the bar to the end at three resolutions (a few minutes)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.accuracy:
+        accuracy(args.out)
+        return
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for nodes in TABLE2:
