@@ -176,3 +176,19 @@ def test_solid_fields_in_the_state_and_the_frames(tmp_path):
         assert np.abs(state["sxx"]).max() > 0.0     # the impact has loaded the bar
     with pf.Results(tmp_path / "bar.h5") as results:
         assert "von_mises" in results.frame(-1)
+
+
+def test_jaumann_rate_rotates_the_stress_with_the_material(api):
+    # Objectivity: load along x, then spin rigidly by 90 degrees (v = omega x r, no strain):
+    # the stress must turn with the material, s_xx and s_yy swapping, and keep its invariants.
+    load = np.diag([1.0e3, -0.5e3, -0.5e3])
+    omega, dt, n_spin = 1.0e3, 1.0e-7, 15708            # 15708 steps of 1e-4 rad = pi/2
+    spin = np.array([[0.0, -omega, 0.0], [omega, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    stress, _, _ = drive_point(api, "elastic", [load] * 10 + [spin] * n_spin, dt)
+    before, after = stress[9], stress[-1]
+    assert after[1] == pytest.approx(before[0], rel=2e-3) and after[0] == pytest.approx(before[1], rel=2e-3)
+    vm = lambda s: np.sqrt(1.5 * (s[:3] ** 2).sum() + 3.0 * (s[3:] ** 2).sum())
+    assert vm(after) == pytest.approx(vm(before), rel=2e-3)
+    # Halfway (45 degrees) the uniaxial stress shows as shear of the same sign as the rotation.
+    half = stress[9 + n_spin // 2]
+    assert half[3] > 0.4 * (before[0] - before[1])
