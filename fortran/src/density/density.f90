@@ -39,23 +39,24 @@ contains
   end subroutine summation_density
 
   !> drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij  (mirror images across walls included)
-  subroutine continuity_rate(pairs, wall_pairs, walls, mass, v, drho)
+  subroutine continuity_rate(pairs, wall_pairs, walls, x, mass, v, drho)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(wall_settings_t), intent(in) :: walls(:)
-    real(dp), intent(in) :: mass(:), v(:, :)
+    real(dp), intent(in) :: x(:, :), mass(:), v(:, :)
     real(dp), intent(out) :: drho(:)
     integer :: i, j, k, dim
     real(dp) :: sum_i
 
     dim = size(v, 1)
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, mass, v, drho, dim) private(i, j, k, sum_i) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, x, mass, v, drho, dim) private(i, j, k, sum_i) &
     !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = 0.0_dp
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
-        sum_i = sum_i + mass(j) * dot_product(v(1:dim, i) - v(1:dim, j), pairs%dwdx(1:dim, k))
+        sum_i = sum_i + mass(j) * pairs%gradient_factor(k) * &
+          dot_product(v(1:dim, i) - v(1:dim, j), x(1:dim, i) - x(1:dim, j))
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)

@@ -50,7 +50,7 @@ contains
     type(particles_t), intent(inout) :: p
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
-    real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n
+    real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3)
     logical :: use_artificial
 
     dim = p%dim
@@ -66,7 +66,7 @@ contains
     v_j = 0.0_dp
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, walls, sph, p, a, w_ref, dim, use_artificial) &
-    !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n) schedule(static) if(p%n >= parallel_pairs)
+    !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad) schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
       de = 0.0_dp
@@ -77,7 +77,8 @@ contains
           f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
           bracket = bracket + f_n * (p%artificial(:, i) + p%artificial(:, j))
         end if
-        call add_pair(i, j, p%v(1:dim, j), bracket, pairs%dwdx(1:dim, k), p, sph, dim, acc, de)
+        grad(1:dim) = pairs%gradient_factor(k) * (p%x(1:dim, i) - p%x(1:dim, j))
+        call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de)
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
@@ -161,14 +162,14 @@ contains
     logical, intent(in) :: corrected
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, a, b
-    real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), weight, inverse(3, 3)
+    real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), gw(3), weight, inverse(3, 3)
     logical :: invertible
 
     dim = p%dim
     dv = 0.0_dp
     dx = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim, corrected) &
-    !$omp private(i, j, k, a, b, grad, moment, dv, dx, weight, inverse, invertible) schedule(static)
+    !$omp private(i, j, k, a, b, grad, moment, dv, dx, gw, weight, inverse, invertible) schedule(static)
     do i = 1, p%n
       grad = 0.0_dp
       moment = 0.0_dp
@@ -176,16 +177,18 @@ contains
         j = pairs%neighbour(k)
         weight = p%mass(j) / p%rho(j)
         dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
+        dx(1:dim) = p%x(1:dim, j) - p%x(1:dim, i)
+        ! grad_i W_ij = gradient_factor (x_i - x_j)
+        gw(1:dim) = -pairs%gradient_factor(k) * dx(1:dim)
         do b = 1, dim
           do a = 1, dim
-            grad(a, b) = grad(a, b) + weight * dv(a) * pairs%dwdx(b, k)
+            grad(a, b) = grad(a, b) + weight * dv(a) * gw(b)
           end do
         end do
         if (corrected) then
-          dx(1:dim) = p%x(1:dim, j) - p%x(1:dim, i)
           do b = 1, dim
             do a = 1, dim
-              moment(a, b) = moment(a, b) + weight * dx(a) * pairs%dwdx(b, k)
+              moment(a, b) = moment(a, b) + weight * dx(a) * gw(b)
             end do
           end do
         end if

@@ -90,9 +90,9 @@ contains
         end select
         pairs%w(k) = w
         if (r > 0.0_dp) then
-          pairs%dwdx(1:dim, k) = (dwdr / r) * dx(1:dim)
+          pairs%gradient_factor(k) = dwdr / r
         else
-          pairs%dwdx(1:dim, k) = 0.0_dp   ! coincident particles exert no kernel force
+          pairs%gradient_factor(k) = 0.0_dp   ! coincident particles exert no kernel force
         end if
       end do
     end do

@@ -2,7 +2,9 @@
 !> neighbour(start(i) : start(i+1)-1). Each pair is stored from both sides, so a particle's sums
 !> run over its own row in a fixed order: results are then identical for any thread count, and
 !> no two threads ever write the same particle. Kernel values and gradients are stored with the
-!> pairs (grad_i W_ij in dwdx), computed once per step by the search.
+!> pairs, computed once per step by the search. The gradient is kept as one number per entry,
+!> grad_i W_ij = gradient_factor * (x_i - x_j) with gradient_factor = (dW/dr)/r: the sums need
+!> x_i - x_j anyway, and storing 8 bytes instead of 8 dim keeps the streamed pair data small.
 module pair_list
   use kinds, only: dp
   implicit none
@@ -15,7 +17,7 @@ module pair_list
     integer, allocatable :: start(:)      !< (n + 1)
     integer, allocatable :: neighbour(:)  !< (n_entries)
     real(dp), allocatable :: w(:)         !< W(r_ij, h_ij)
-    real(dp), allocatable :: dwdx(:, :)   !< (dim, n_entries): grad_i W_ij
+    real(dp), allocatable :: gradient_factor(:)   !< (dW/dr)/r at r_ij, 0 for coincident particles
   end type pair_list_t
 
 contains
@@ -39,12 +41,11 @@ contains
     end do
     pairs%n_entries = pairs%start(n + 1) - 1
     if (allocated(pairs%neighbour)) then
-      if (size(pairs%neighbour) < pairs%n_entries .or. size(pairs%dwdx, 1) /= dim) &
-        deallocate (pairs%neighbour, pairs%w, pairs%dwdx)
+      if (size(pairs%neighbour) < pairs%n_entries) deallocate (pairs%neighbour, pairs%w, pairs%gradient_factor)
     end if
     if (.not. allocated(pairs%neighbour)) then
       capacity = max(pairs%n_entries + pairs%n_entries / 8, 1)
-      allocate (pairs%neighbour(capacity), pairs%w(capacity), pairs%dwdx(dim, capacity))
+      allocate (pairs%neighbour(capacity), pairs%w(capacity), pairs%gradient_factor(capacity))
     end if
   end subroutine set_rows
 

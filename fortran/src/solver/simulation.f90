@@ -140,7 +140,7 @@ contains
       call summation_density(sim%pairs, sim%wall_pairs, sim%p%mass, sim%p%h, sim%case%sph%kernel, sim%p%dim, &
         sim%p%rho)
     case (density_continuity)
-      call continuity_rate(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p%mass, sim%p%v, sim%p%drho)
+      call continuity_rate(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p%x, sim%p%mass, sim%p%v, sim%p%drho)
     end select
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
