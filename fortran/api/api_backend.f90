@@ -19,11 +19,13 @@ module api_backend
   use stress_tensor, only: jaumann_rate
   use von_mises, only: von_mises_return
   use elastic_solid, only: elastic_pressure
+  use krieg, only: krieg_pressure, krieg_return
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
   public :: backend_time_search, backend_time_resort, backend_field_names, backend_material_point
+  public :: backend_krieg_point
 
   integer, parameter :: message_length = 2048
 
@@ -435,6 +437,36 @@ contains
       plastic_strain(k) = strain
     end do
   end subroutine backend_material_point
+
+  !> A Krieg material point along velocity gradients: the Jaumann rate with G for the deviator,
+  !> eps_v = ln(rho/rho0) integrated from -tr(L), then pressure and return (krieg module).
+  subroutine backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
+      curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status)
+    real(dp), intent(in) :: shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, dt
+    real(dp), intent(in) :: curve_strain(:), curve_pressure(:), velocity_gradients(:, :, :)
+    real(dp), intent(out) :: stress(:, :), pressure(:), volumetric_strain(:)
+    integer, intent(out) :: status
+    real(dp) :: s(6), eps_v, eps_max, p
+    integer :: k
+
+    status = status_ok
+    if (size(curve_strain) < 2) then
+      status = status_case_error
+      return
+    end if
+    s = 0.0_dp
+    eps_v = 0.0_dp
+    eps_max = 0.0_dp
+    do k = 1, size(velocity_gradients, 3)
+      s = s + dt * jaumann_rate(shear_modulus, s, velocity_gradients(:, :, k))
+      eps_v = eps_v - dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k))
+      call krieg_pressure(bulk_modulus, curve_strain, curve_pressure, eps_v, eps_max, p)
+      call krieg_return(a0, a1, a2, pressure_cutoff, p, s)
+      stress(:, k) = s
+      pressure(k) = p
+      volumetric_strain(k) = eps_v
+    end do
+  end subroutine backend_krieg_point
 
   subroutine backend_threads(threads)
     !$ use omp_lib, only: omp_get_max_threads

@@ -6,12 +6,13 @@ module pysph_api
   use kinds, only: dp, i8
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
-    backend_check_pairs, backend_time_search, backend_time_resort, backend_field_names, backend_material_point
+    backend_check_pairs, backend_time_search, backend_time_resort, backend_field_names, backend_material_point, &
+    backend_krieg_point
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
-  public :: api_time_search, api_time_resort, api_field_names, api_material_point
+  public :: api_time_search, api_time_resort, api_field_names, api_material_point, api_krieg_point
 
 contains
 
@@ -184,6 +185,20 @@ contains
     call backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
       velocity_gradients, stress, pressure, plastic_strain, status)
   end subroutine api_material_point
+
+  !> One Krieg material point (pellets, thesis Papers A and C) along velocity gradients
+  !> L(:, :, k), k = 1..n: deviatoric stress, pressure and volumetric strain after each step.
+  !> The loading curve is (curve_strain(m), curve_pressure(m)), m = 1..n_curve >= 2.
+  subroutine api_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, n_curve, curve_strain, &
+      curve_pressure, dt, n, velocity_gradients, stress, pressure, volumetric_strain, status)
+    real(dp), intent(in) :: shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, dt
+    integer, intent(in) :: n_curve, n
+    real(dp), intent(in) :: curve_strain(n_curve), curve_pressure(n_curve), velocity_gradients(3, 3, n)
+    real(dp), intent(out) :: stress(6, n), pressure(n), volumetric_strain(n)
+    integer, intent(out) :: status
+    call backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
+      curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status)
+  end subroutine api_krieg_point
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
   subroutine api_threads(threads)

@@ -23,6 +23,7 @@ srcs += files(
   'materials/ideal_gas.f90',
   'materials/elastic_solid.f90',
   'materials/von_mises.f90',
+  'materials/krieg.f90',
   'materials/material_models.f90',
   'forces/forces.f90',
   'integrate/leapfrog.f90',
