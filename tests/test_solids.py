@@ -192,3 +192,17 @@ def test_jaumann_rate_rotates_the_stress_with_the_material(api):
     # Halfway (45 degrees) the uniaxial stress shows as shear of the same sign as the rotation.
     half = stress[9 + n_spin // 2]
     assert half[3] > 0.4 * (before[0] - before[1])
+
+
+def test_gravity_accelerates_a_free_block(tmp_path):
+    # Free fall: the centre of mass moves as g t^2 / 2 (internal forces cancel in pairs).
+    case = bouncing_bar()
+    case.run.update(t_end=2.0e-5, gravity=[0.0, -9.81e4])
+    case.particles[0].update(velocity=[0.0, 0.0], x_min=[-1.0e-3, 5.0e-3], x_max=[1.0e-3, 25.0e-3])
+    case.walls = []
+    results = pf.run(case, out=tmp_path / "fall.h5")
+    first, last = results.frame(0), results.frame(-1)
+    t = results.time(-1)
+    drop = first["y"].mean() - last["y"].mean()
+    assert drop == pytest.approx(0.5 * 9.81e4 * t**2, rel=1e-9)
+    assert last["vy"].mean() == pytest.approx(-9.81e4 * t, rel=1e-9)

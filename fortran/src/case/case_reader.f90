@@ -140,6 +140,8 @@ contains
     if (allocated(error)) return
     call get_real(context, table, 'progress_interval', case%run%progress_interval, case, error)
     if (allocated(error)) return
+    call get_vector(context, table, 'gravity', case%run%dimension, case%run%gravity, case, error)
+    if (allocated(error)) return
     call get_logical(context, table, 'allow_unstable', case%run%allow_unstable, case, error)
     if (allocated(error)) return
     if (case%run%t_end <= 0.0_dp .and. case%run%n_steps <= 0) then

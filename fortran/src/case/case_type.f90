@@ -29,6 +29,7 @@ module case_type
     real(dp) :: output_interval = 0.0_dp
     real(dp) :: progress_interval = 5.0_dp
     logical :: allow_unstable = .false.
+    real(dp) :: gravity(3) = 0.0_dp
   end type run_settings_t
 
   type :: sph_settings_t

@@ -89,6 +89,8 @@ contains
             ge=0.0_dp), &
       entry('run', 'output_interval', kind_real, 's', '0', &
             'time between output frames; 0 = first and last frame only', ge=0.0_dp), &
+      entry('run', 'gravity', kind_real_vector, 'm/s^2', '0', &
+            'body force per unit mass on every free particle, e.g. 0, -9.81 in 2D'), &
       entry('run', 'allow_unstable', kind_logical, '-', '.false.', &
             'run a fixed dt above the stable (CFL) limit instead of refusing it, for stability studies'), &
       entry('run', 'progress_interval', kind_real, 's (wall)', '5', &

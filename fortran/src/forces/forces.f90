@@ -9,7 +9,8 @@
 !>   mu_ij = h_ij v_ij . x_ij / (r_ij^2 + eta^2 h_ij^2),  f_ij = W_ij / W(spacing, h_ij).
 !> For a gas (s = 0) these are Liu & Liu's (2003) Eqs. 4.42-4.43. The velocity gradient for the
 !> strain and rotation rates (thesis Eqs. 8-10): L_i^ab = sum_j m_j/rho_j (v_j - v_i)^a dW_ij/dx_i^b.
-!> Mirror images across walls enter every sum as extra neighbours (mirror_walls).
+!> Mirror images across walls enter every sum as extra neighbours (mirror_walls). A uniform body
+!> force (gravity) is added to every acceleration; fixed particles ignore their acceleration.
 module forces
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
@@ -41,12 +42,13 @@ contains
     !$omp end parallel do
   end subroutine stress_over_rho2
 
-  subroutine momentum_and_energy(pairs, wall_pairs, walls, sph, kernel_id, p)
+  subroutine momentum_and_energy(pairs, wall_pairs, walls, sph, kernel_id, gravity, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(wall_settings_t), intent(in) :: walls(:)
     type(sph_settings_t), intent(in) :: sph
     integer, intent(in) :: kernel_id
+    real(dp), intent(in) :: gravity(3)
     type(particles_t), intent(inout) :: p
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
@@ -65,7 +67,7 @@ contains
     end if
     v_j = 0.0_dp
     r_j = 0.0_dp
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, sph, p, a, w_ref, dim, use_artificial) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, sph, p, a, w_ref, dim, use_artificial, gravity) &
     !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad) schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
@@ -95,7 +97,7 @@ contains
             image_of_x=x_image(wall, p%x(1:dim, j), dim))
         end associate
       end do
-      p%a(1:dim, i) = acc(1:dim)
+      p%a(1:dim, i) = acc(1:dim) + gravity(1:dim)
       p%de(i) = de
     end do
     !$omp end parallel do

@@ -150,7 +150,8 @@ contains
       if (size(sim%p%artificial, 2) > 0) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
     end if
     call add_time(sim, phase_stress, t0)
-    call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%walls, sim%case%sph, sim%case%sph%kernel, sim%p)
+    call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%walls, sim%case%sph, sim%case%sph%kernel, &
+      sim%case%run%gravity, sim%p)
     call add_time(sim, phase_forces, t0)
     report = find_non_finite(sim%p)
     if (len(report) > 0) then
