@@ -112,6 +112,11 @@ class Results:
         """Return the simulated time of frame *k*."""
         return float(self.times[self._index(k)])
 
+    def removed_mass(self) -> np.ndarray:
+        """Mass that has left the domain (``&run domain_min/domain_max``) by each frame."""
+        return np.array([float(np.ravel(self._file[name].attrs.get("RemovedMass", 0.0))[0])
+                         for name in self._frames])
+
     # -- metadata ----------------------------------------------------------
     def _attrs(self, group: str) -> dict:
         if group not in self._file:

@@ -399,7 +399,7 @@ contains
     status = status_case_error
     if (.not. valid_handle(handle)) return
     sim => get_simulation(handle)
-    list = field_names(sim%p%dim, sim%p%strength)
+    list = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls)
     do k = 1, size(list)
       names = trim(names) // ' ' // trim(list(k))
     end do

@@ -19,6 +19,7 @@ srcs += files(
   'setup/particle_setup.f90',
   'density/density.f90',
   'boundaries/mirror_walls.f90',
+  'boundaries/wall_particles.f90',
   'materials/stress_tensor.f90',
   'materials/ideal_gas.f90',
   'materials/elastic_solid.f90',

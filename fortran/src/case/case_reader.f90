@@ -144,6 +144,21 @@ contains
     if (allocated(error)) return
     call get_logical(context, table, 'allow_unstable', case%run%allow_unstable, case, error)
     if (allocated(error)) return
+    if (has_entry(context, 'domain_min') .or. has_entry(context, 'domain_max')) then
+      call check_parameters_for(context, 'a domain', [character(len=12) :: 'domain_min', 'domain_max'], &
+        [character(len=12) ::], error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'domain_min', case%run%dimension, case%run%domain_min, case, error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'domain_max', case%run%dimension, case%run%domain_max, case, error)
+      if (allocated(error)) return
+      if (any(case%run%domain_max(1:case%run%dimension) <= case%run%domain_min(1:case%run%dimension))) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'domain_max')) // &
+          '&run: domain_max must exceed domain_min in every direction')
+        return
+      end if
+      case%run%has_domain = .true.
+    end if
     if (case%run%t_end <= 0.0_dp .and. case%run%n_steps <= 0) then
       call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
         "&run: the run has no end: set t_end > 0 or n_steps > 0")
@@ -436,6 +451,34 @@ contains
     if (allocated(error)) return
     call get_logical(context, table, 'fixed', generator%fixed, case, error)
     if (allocated(error)) return
+    call get_logical(context, table, 'wall', generator%wall, case, error)
+    if (allocated(error)) return
+    if (generator%wall) then
+      if (generator%fixed) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'fixed')) // &
+          '&particles: a group is either fixed (a clamp of real material) or wall (virtual particles), not both')
+        return
+      end if
+      call check_parameters_for(context, 'wall particles', [character(len=12) :: 'wall_normal'], &
+        [character(len=12) ::], error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'wall_normal', dim, generator%wall_normal, case, error)
+      if (allocated(error)) return
+      if (sqrt(sum(generator%wall_normal**2)) <= 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'wall_normal')) // &
+          '&particles: wall_normal must not be zero')
+        return
+      end if
+      generator%wall_normal = generator%wall_normal / sqrt(sum(generator%wall_normal**2))
+      call get_real(context, table, 'friction', generator%friction, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'open_time', generator%open_time, case, error)
+      if (allocated(error)) return
+    else
+      call check_parameters_for(context, 'particles that are not a wall', [character(len=12) ::], &
+        [character(len=12) :: 'wall_normal', 'friction', 'open_time'], error)
+      if (allocated(error)) return
+    end if
   end subroutine read_generator
 
   ! ---------------------------------------------------------------------------------------------

@@ -30,6 +30,8 @@ module case_type
     real(dp) :: progress_interval = 5.0_dp
     logical :: allow_unstable = .false.
     real(dp) :: gravity(3) = 0.0_dp
+    logical :: has_domain = .false.
+    real(dp) :: domain_min(3) = 0.0_dp, domain_max(3) = 0.0_dp
   end type run_settings_t
 
   type :: sph_settings_t
@@ -79,6 +81,10 @@ module case_type
     real(dp) :: velocity(3) = 0.0_dp
     real(dp) :: h = 0.0_dp
     logical :: fixed = .false.
+    logical :: wall = .false.
+    real(dp) :: wall_normal(3) = 0.0_dp   !< unit normal into the material
+    real(dp) :: friction = 0.0_dp
+    real(dp) :: open_time = 0.0_dp        !< 0 = never opens
   end type generator_settings_t
 
   !> A parameter as resolved (given or defaulted), recorded in the results file.

@@ -91,6 +91,10 @@ contains
             'time between output frames; 0 = first and last frame only', ge=0.0_dp), &
       entry('run', 'gravity', kind_real_vector, 'm/s^2', '0', &
             'body force per unit mass on every free particle, e.g. 0, -9.81 in 2D'), &
+      entry('run', 'domain_min', kind_real_vector, 'm', '', &
+            'lower corner of the domain; particles leaving it are removed and counted (with domain_max)'), &
+      entry('run', 'domain_max', kind_real_vector, 'm', '', &
+            'upper corner of the domain (with domain_min); no domain = nothing is removed'), &
       entry('run', 'allow_unstable', kind_logical, '-', '.false.', &
             'run a fixed dt above the stable (CFL) limit instead of refusing it, for stability studies'), &
       entry('run', 'progress_interval', kind_real, 's (wall)', '5', &
@@ -179,6 +183,16 @@ contains
       entry('particles', 'h', kind_real, 'm', '0', 'smoothing length; 0 = h_factor * spacing', ge=0.0_dp), &
       entry('particles', 'fixed', kind_logical, '-', '.false.', &
             'particles held in place (a clamp): velocity zero, stress still evolves'), &
+      entry('particles', 'wall', kind_logical, '-', '.false.', &
+            'virtual wall particles: move at the given velocity; stress and density extrapolated from the ' // &
+            'material beside them (Adami et al. 2012); give several layers to fill the kernel support'), &
+      entry('particles', 'wall_normal', kind_real_vector, '-', '', &
+            'wall: normal of the wall pointing into the material (any length; required for walls)'), &
+      entry('particles', 'friction', kind_real, '-', '0', &
+            'wall: Coulomb friction coefficient mu; tangential traction <= mu * normal traction', &
+            ge=0.0_dp, le=100.0_dp), &
+      entry('particles', 'open_time', kind_real, 's', '0', &
+            'wall: time at which these wall particles are removed (an outlet opens); 0 = never', ge=0.0_dp), &
       ! ---- &wall: rigid frictionless planes, one group per wall
       entry('wall', 'point', kind_real_vector, 'm', '0', 'a point on the wall plane'), &
       entry('wall', 'normal', kind_real_vector, '-', '', &

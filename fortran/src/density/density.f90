@@ -7,6 +7,7 @@ module density
   use kernel, only: kernel_w
   use case_type, only: wall_settings_t
   use mirror_walls, only: wall_pairs_t, mirror_vector
+  use particles, only: particles_t, type_virtual
   implicit none
   private
   public :: summation_density, continuity_rate
@@ -38,32 +39,44 @@ contains
     !$omp end parallel do
   end subroutine summation_density
 
-  !> drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij  (mirror images across walls included)
-  subroutine continuity_rate(pairs, wall_pairs, walls, x, mass, v, drho)
+  !> drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij  (mirror images across walls included;
+  !> with a wall particle j only the normal part of v_i - v_j counts, see wall_particles)
+  subroutine continuity_rate(pairs, wall_pairs, walls, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(wall_settings_t), intent(in) :: walls(:)
-    real(dp), intent(in) :: x(:, :), mass(:), v(:, :)
-    real(dp), intent(out) :: drho(:)
+    type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim
-    real(dp) :: sum_i
+    real(dp) :: sum_i, dv(3), n(3)
 
-    dim = size(v, 1)
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, x, mass, v, drho, dim) private(i, j, k, sum_i) &
+    dim = p%dim
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim) private(i, j, k, sum_i, dv, n) &
     !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = 0.0_dp
+      if (p%has_walls) then
+        if (p%ptype(i) == type_virtual) then
+          p%drho(i) = 0.0_dp
+          cycle
+        end if
+      end if
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
-        sum_i = sum_i + mass(j) * pairs%gradient_factor(k) * &
-          dot_product(v(1:dim, i) - v(1:dim, j), x(1:dim, i) - x(1:dim, j))
+        dv(1:dim) = p%v(1:dim, i) - p%v(1:dim, j)
+        if (p%has_walls) then
+          if (p%ptype(j) == type_virtual) then
+            n(1:dim) = p%wall_normal(1:dim, j)
+            dv(1:dim) = dot_product(dv(1:dim), n(1:dim)) * n(1:dim)
+          end if
+        end if
+        sum_i = sum_i + p%mass(j) * pairs%gradient_factor(k) * dot_product(dv(1:dim), p%x(1:dim, i) - p%x(1:dim, j))
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
-        sum_i = sum_i + mass(j) * dot_product(v(1:dim, i) - mirror_vector(walls(wall_pairs%wall(k)), &
-          v(1:dim, j), dim), wall_pairs%dwdx(1:dim, k))
+        sum_i = sum_i + p%mass(j) * dot_product(p%v(1:dim, i) - mirror_vector(walls(wall_pairs%wall(k)), &
+          p%v(1:dim, j), dim), wall_pairs%dwdx(1:dim, k))
       end do
-      drho(i) = sum_i
+      p%drho(i) = sum_i
     end do
     !$omp end parallel do
   end subroutine continuity_rate

@@ -15,7 +15,8 @@ module forces
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
-  use particles, only: particles_t
+  use particles, only: particles_t, type_virtual
+  use wall_particles, only: add_contact, finish_contacts
   use case_type, only: sph_settings_t, wall_settings_t
   use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor
   use kernel, only: kernel_w
@@ -52,7 +53,8 @@ contains
     type(particles_t), intent(inout) :: p
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
-    real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3)
+    real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3), acc_pair(3), n_j(3), push
+    real(dp) :: contact(9), wall_acc(3)
     logical :: use_artificial
 
     dim = p%dim
@@ -68,10 +70,20 @@ contains
     v_j = 0.0_dp
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, walls, sph, p, a, w_ref, dim, use_artificial, gravity) &
-    !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad) schedule(static) if(p%n >= parallel_pairs)
+    !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, wall_acc) &
+    !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
       de = 0.0_dp
+      contact = 0.0_dp
+      wall_acc = 0.0_dp
+      if (p%has_walls) then
+        if (p%ptype(i) == type_virtual) then
+          p%a(:, i) = 0.0_dp
+          p%de(i) = 0.0_dp
+          cycle
+        end if
+      end if
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         bracket = a(:, i) + a(:, j)
@@ -80,6 +92,19 @@ contains
           bracket = bracket + f_n * (p%artificial(:, i) + p%artificial(:, j))
         end if
         grad(1:dim) = pairs%gradient_factor(k) * (p%x(1:dim, i) - p%x(1:dim, j))
+        if (p%has_walls) then
+          if (p%ptype(j) == type_virtual) then
+            ! a wall pair acts along the wall normal only (free slip); friction comes later
+            n_j(1:dim) = p%wall_normal(1:dim, j)
+            v_j(1:dim) = p%v(1:dim, i) + dot_product(p%v(1:dim, j) - p%v(1:dim, i), n_j(1:dim)) * n_j(1:dim)
+            acc_pair = 0.0_dp
+            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de)
+            push = dot_product(acc_pair(1:dim), n_j(1:dim))
+            wall_acc(1:dim) = wall_acc(1:dim) + push * n_j(1:dim)
+            call add_contact(push, n_j, p%wall_friction(j), p%v(:, j), dim, contact)
+            cycle
+          end if
+        end if
         call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de)
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
@@ -97,8 +122,11 @@ contains
             image_of_x=x_image(wall, p%x(1:dim, j), dim))
         end associate
       end do
+      ! A wall only pushes: if on balance its pairs would pull the particle, it lets go.
+      if (contact(1) > 0.0_dp) acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
       p%a(1:dim, i) = acc(1:dim) + gravity(1:dim)
       p%de(i) = de
+      if (p%has_walls) call finish_contacts(i, dim, contact, p)
     end do
     !$omp end parallel do
   end subroutine momentum_and_energy
@@ -175,10 +203,20 @@ contains
     do i = 1, p%n
       grad = 0.0_dp
       moment = 0.0_dp
+      if (p%has_walls) then
+        if (p%ptype(i) == type_virtual) then
+          p%grad_v(:, :, i) = 0.0_dp
+          cycle
+        end if
+      end if
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         weight = p%mass(j) / p%rho(j)
         dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
+        if (p%has_walls) then
+          if (p%ptype(j) == type_virtual) dv(1:dim) = dot_product(dv(1:dim), p%wall_normal(1:dim, j)) * &
+            p%wall_normal(1:dim, j)
+        end if
         dx(1:dim) = p%x(1:dim, j) - p%x(1:dim, i)
         ! grad_i W_ij = gradient_factor (x_i - x_j)
         gw(1:dim) = -pairs%gradient_factor(k) * dx(1:dim)
@@ -311,6 +349,7 @@ contains
       correction = 0.0_dp
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
+        if (p%ptype(j) == type_virtual .or. p%ptype(i) == type_virtual) cycle
         correction(1:dim) = correction(1:dim) + p%mass(j) / (0.5_dp * (p%rho(i) + p%rho(j))) * &
           (p%v_half(1:dim, j) - p%v_half(1:dim, i)) * pairs%w(k)
       end do

@@ -98,10 +98,13 @@ contains
   end function is_integer_kind
 
   !> Write one frame. `real_fields`/`int_fields` are (n, k) with their names.
-  subroutine h5part_write_frame(file, time, step, real_names, real_fields, int_names, int_fields, error)
+  subroutine h5part_write_frame(file, time, step, real_names, real_fields, int_names, int_fields, error, &
+      removed_mass, removed_count)
     type(h5part_file_t), intent(inout) :: file
     real(dp), intent(in) :: time
     integer, intent(in) :: step
+    real(dp), intent(in), optional :: removed_mass   !< mass removed from the domain so far
+    integer, intent(in), optional :: removed_count
     character(len=*), intent(in) :: real_names(:), int_names(:)
     real(dp), intent(in) :: real_fields(:, :)
     integer, intent(in) :: int_fields(:, :)
@@ -115,6 +118,10 @@ contains
     call h5gcreate_f(file%file_id, name, group_id, status)
     if (status == 0) call write_real_attribute(group_id, 'TimeValue', [time], status)
     if (status == 0) call write_integer_attribute(group_id, 'Step', step, status)
+    if (present(removed_mass) .and. status == 0) call write_real_attribute(group_id, 'RemovedMass', &
+      [removed_mass], status)
+    if (present(removed_count) .and. status == 0) call write_integer_attribute(group_id, 'RemovedCount', &
+      removed_count, status)
     dims(1) = size(real_fields, 1)
     if (status == 0) call h5screate_simple_f(1, dims, space_id, status)
     do k = 1, size(real_names)

@@ -12,7 +12,7 @@ module particle_setup
   use strings, only: to_text
   use case_type, only: case_t, generator_settings_t, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file
-  use particles, only: particles_t, allocate_particles, type_real, type_fixed
+  use particles, only: particles_t, allocate_particles, type_real, type_fixed, type_virtual
   use material_models, only: has_strength
   implicit none
   private
@@ -56,7 +56,8 @@ contains
     end do
 
     call allocate_particles(p, total, dim, any(has_strength(case%materials%model)), &
-      case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), 0)
+      case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), 0, &
+      walls=any(case%generators%wall))
     next = 0
     do g = 1, size(case%generators)
       associate (gen => case%generators(g))
@@ -80,6 +81,12 @@ contains
           p%material(next) = gen%material_index
           p%spacing(next) = gen%spacing
           if (gen%fixed) p%v(1:dim, next) = 0.0_dp
+          if (gen%wall) then
+            p%ptype(next) = type_virtual
+            p%wall_normal(1:dim, next) = gen%wall_normal(1:dim)
+            p%wall_friction(next) = gen%friction
+            if (gen%open_time > 0.0_dp) p%wall_open_time(next) = gen%open_time
+          end if
         end do
       end associate
     end do

@@ -7,7 +7,8 @@ module simulation
   use strings, only: to_text
   use case_type, only: case_t, density_summation, density_continuity
   use case_reader, only: read_case
-  use particles, only: particles_t, reorder_particles
+  use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual
+  use wall_particles, only: update_wall_state, apply_wall_friction
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
   use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
@@ -50,6 +51,8 @@ module simulation
     logical :: failed = .false.
     character(len=:), allocatable :: failure
     real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
+    integer :: removed_count = 0       !< material particles that left the domain
+    real(dp) :: removed_mass = 0.0_dp
     integer(i8) :: clock_start = 0
   end type simulation_t
 
@@ -140,10 +143,11 @@ contains
       call summation_density(sim%pairs, sim%wall_pairs, sim%p%mass, sim%p%h, sim%case%sph%kernel, sim%p%dim, &
         sim%p%rho)
     case (density_continuity)
-      call continuity_rate(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p%x, sim%p%mass, sim%p%v, sim%p%drho)
+      call continuity_rate(sim%pairs, sim%wall_pairs, sim%case%walls, sim%p)
     end select
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
+    call update_wall_state(sim%pairs, sim%case%run%gravity, sim%p)
     if (sim%p%strength) then
       call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%walls, sim%case%sph%gradient_correction, sim%p)
       call stress_rates(sim%case%materials, sim%p)
@@ -196,6 +200,7 @@ contains
 
     t0 = clock()
     continuity = sim%case%sph%density == density_continuity
+    call apply_wall_friction(sim%p, 0.5_dp * (sim%dt_previous + dt))
     call kick(sim%p, sim%dt_previous, dt, continuity)
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, sim%p%stress_half, .true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
@@ -205,12 +210,13 @@ contains
       call drift(sim%p, dt, .false.)
     end if
     if (size(sim%case%walls) > 0) call reflect_escapers(sim%case%walls, sim%p%x, sim%p%v, sim%p%v_half)
-    call add_time(sim, phase_update, t0)
     sim%dt = dt
     sim%dt_previous = dt
     sim%time = sim%time + dt
     sim%step = sim%step + 1
     sim%synchronised = .false.
+    call remove_particles(sim)
+    call add_time(sim, phase_update, t0)
 
     if (simulation_is_finished(sim) .or. output_due(sim)) then
       call simulation_synchronise(sim, error)
@@ -218,6 +224,34 @@ contains
       call write_frame(sim, error)
     end if
   end subroutine take_step
+
+  !> Remove the wall particles of openings whose time has come, and material particles that
+  !> have left the domain (counted: their number and mass are part of the results).
+  subroutine remove_particles(sim)
+    type(simulation_t), intent(inout) :: sim
+    logical, allocatable :: keep(:)
+    integer :: i, dim
+
+    if (.not. (sim%case%run%has_domain .or. sim%p%has_walls)) return
+    dim = sim%p%dim
+    allocate (keep(sim%p%n))
+    keep = .true.
+    do i = 1, sim%p%n
+      if (sim%p%ptype(i) == type_virtual) then
+        keep(i) = sim%time < sim%p%wall_open_time(i) * (1.0_dp - 1.0e-12_dp)
+      else if (sim%case%run%has_domain) then
+        keep(i) = all(sim%p%x(1:dim, i) >= sim%case%run%domain_min(1:dim)) .and. &
+          all(sim%p%x(1:dim, i) <= sim%case%run%domain_max(1:dim))
+        if (.not. keep(i)) then
+          sim%removed_count = sim%removed_count + 1
+          sim%removed_mass = sim%removed_mass + sim%p%mass(i)
+        end if
+      end if
+    end do
+    if (all(keep)) return
+    call keep_particles(sim%p, keep)
+    sim%search%valid = .false.
+  end subroutine remove_particles
 
   logical function output_due(sim)
     type(simulation_t), intent(in) :: sim
@@ -320,16 +354,21 @@ contains
       end do
     end if
     if (.not. sim%has_output) return
-    real_names = field_names(sim%p%dim, sim%p%strength)
+    real_names = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls)
     allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, 3))
     do k = 1, size(real_names)
       call simulation_field(sim, trim(real_names(k)), real_fields(:, k), error)
       if (allocated(error)) return
     end do
-    int_fields(sim%p%id, 1) = sim%p%id
-    int_fields(sim%p%id, 2) = sim%p%ptype
-    int_fields(sim%p%id, 3) = sim%case%materials(sim%p%material)%id
-    call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error)
+    block
+      integer, allocatable :: order(:)
+      order = id_order(sim%p)
+      int_fields(:, 1) = sim%p%id(order)
+      int_fields(:, 2) = sim%p%ptype(order)
+      int_fields(:, 3) = sim%case%materials(sim%p%material(order))%id
+    end block
+    call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error, &
+      removed_mass=sim%removed_mass, removed_count=sim%removed_count)
     if (allocated(error)) return
     call write_run_record(sim, error)
     call add_time(sim, phase_output, t0)
@@ -360,14 +399,15 @@ contains
 
   !> Names of the real per-particle fields written to each frame: solids add the deviatoric
   !> stress components the dimension uses, the von Mises stress and the plastic strain.
-  function field_names(dim, strength) result(names)
+  function field_names(dim, strength, walls) result(names)
     integer, intent(in) :: dim
-    logical, intent(in) :: strength
+    logical, intent(in) :: strength, walls
     character(len=16), allocatable :: names(:)
     character(len=16), parameter :: position(3) = [character(len=16) :: 'x', 'y', 'z']
     character(len=16), parameter :: velocity(3) = [character(len=16) :: 'vx', 'vy', 'vz']
 
     names = [position(1:dim), velocity(1:dim), [character(len=16) :: 'rho', 'p', 'e', 'h', 'mass', 'c']]
+    if (walls) names = [names, [character(len=16) :: 'wall_force']]
     if (.not. strength) return
     select case (dim)
     case (1)
@@ -380,13 +420,14 @@ contains
     names = [names, [character(len=16) :: 'von_mises', 'plastic_strain']]
   end function field_names
 
-  !> One field of the synchronised state, in particle-id order (ids are 1..n), as reals.
+  !> One field of the synchronised state, in increasing particle-id order, as reals.
   subroutine simulation_field(sim, name, values, error)
     type(simulation_t), intent(in) :: sim
     character(len=*), intent(in) :: name
     real(dp), intent(out) :: values(:)
     type(error_t), allocatable, intent(out) :: error
     integer :: component
+    integer, allocatable :: order(:)
 
     if (size(values) /= sim%p%n) then
       call fatal_error(error, status_case_error, 'field ' // name // ': buffer holds ' // &
@@ -407,54 +448,62 @@ contains
         to_text(sim%p%dim) // 'D')
       return
     end if
+    order = id_order(sim%p)
     select case (name)
     case ('x', 'y', 'z')
-      values(sim%p%id) = sim%p%x(component, :)
+      values = sim%p%x(component, order)
     case ('vx', 'vy', 'vz')
-      values(sim%p%id) = sim%p%v(component, :)
+      values = sim%p%v(component, order)
     case ('rho')
-      values(sim%p%id) = sim%p%rho
+      values = sim%p%rho(order)
     case ('p')
-      values(sim%p%id) = sim%p%p
+      values = sim%p%p(order)
     case ('e')
-      values(sim%p%id) = sim%p%e
+      values = sim%p%e(order)
     case ('h')
-      values(sim%p%id) = sim%p%h
+      values = sim%p%h(order)
     case ('mass')
-      values(sim%p%id) = sim%p%mass
+      values = sim%p%mass(order)
     case ('c')
-      values(sim%p%id) = sim%p%c
+      values = sim%p%c(order)
+    case ('wall_force')
+      if (.not. sim%p%has_walls) then
+        call fatal_error(error, status_case_error, "field 'wall_force' exists only with wall particles")
+        return
+      end if
+      values = sim%p%contact_force(order) * sim%p%mass(order)
     case ('id')
-      values(sim%p%id) = real(sim%p%id, dp)
+      values = real(sim%p%id(order), dp)
     case ('type')
-      values(sim%p%id) = real(sim%p%ptype, dp)
+      values = real(sim%p%ptype(order), dp)
     case ('material')
-      values(sim%p%id) = real(sim%case%materials(sim%p%material)%id, dp)
+      values = real(sim%case%materials(sim%p%material(order))%id, dp)
     case ('sxx', 'syy', 'szz', 'sxy', 'syz', 'szx', 'von_mises', 'plastic_strain')
       if (.not. sim%p%strength) then
         call fatal_error(error, status_case_error, "field '" // name // "' exists only with a solid material")
         return
       end if
-      call solid_field(sim, name, values)
+      call solid_field(sim, name, order, values)
     case default
       call fatal_error(error, status_case_error, "unknown field '" // name // "'; fields: x y z vx vy vz " // &
         "rho p e h mass c id type material")
     end select
   end subroutine simulation_field
 
-  subroutine solid_field(sim, name, values)
+  subroutine solid_field(sim, name, order, values)
     type(simulation_t), intent(in) :: sim
     character(len=*), intent(in) :: name
+    integer, intent(in) :: order(:)
     real(dp), intent(inout) :: values(:)
     integer :: i, component
 
     select case (name)
     case ('von_mises')
       do i = 1, sim%p%n
-        values(sim%p%id(i)) = von_mises_stress(sim%p%stress(:, i))
+        values(i) = von_mises_stress(sim%p%stress(:, order(i)))
       end do
     case ('plastic_strain')
-      values(sim%p%id) = sim%p%plastic_strain
+      values = sim%p%plastic_strain(order)
     case default
       select case (name)
       case ('sxx')
@@ -470,7 +519,7 @@ contains
       case default
         component = 6
       end select
-      values(sim%p%id) = sim%p%stress(component, :)
+      values = sim%p%stress(component, order)
     end select
   end subroutine solid_field
 

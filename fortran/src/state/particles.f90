@@ -4,11 +4,12 @@ module particles
   use kinds, only: dp
   implicit none
   private
-  public :: particles_t, allocate_particles, reorder_particles
+  public :: particles_t, allocate_particles, reorder_particles, keep_particles, id_order
   public :: type_real, type_virtual, type_fixed
 
   integer, parameter :: type_real = 1      !< an ordinary particle
-  integer, parameter :: type_virtual = 2   !< a wall (virtual) particle, for the boundary issues
+  integer, parameter :: type_virtual = 2   !< a wall (virtual) particle: prescribed motion, state
+                                           !< extrapolated from the material next to it
   integer, parameter :: type_fixed = 3     !< held in place (a clamp); its stress still evolves
 
   type :: particles_t
@@ -31,15 +32,24 @@ module particles
     real(dp), allocatable :: artificial(:, :)
     real(dp), allocatable :: history(:, :)
     logical :: strength = .false.
+    ! Walls of virtual particles (zero-sized unless the case has them). A virtual particle has
+    ! its wall's unit normal into the material, friction coefficient and opening time; a real
+    ! particle next to a wall gets, at each evaluation, the normal force per unit mass the walls
+    ! push it with, and the force-weighted wall normal, friction and wall velocity.
+    logical :: has_walls = .false.
+    real(dp), allocatable :: wall_normal(:, :), wall_friction(:), wall_open_time(:)
+    real(dp), allocatable :: contact_force(:), contact_normal(:, :), contact_friction(:)
+    real(dp), allocatable :: contact_velocity(:, :)
   end type particles_t
 
 contains
 
-  subroutine allocate_particles(p, n, dim, strength, artificial_stress, n_history)
+  subroutine allocate_particles(p, n, dim, strength, artificial_stress, n_history, walls)
     type(particles_t), intent(out) :: p
     integer, intent(in) :: n, dim, n_history
     logical, intent(in) :: strength, artificial_stress
-    integer :: n_solid
+    logical, intent(in), optional :: walls
+    integer :: n_solid, n_wall
 
     p%n = n
     p%dim = dim
@@ -59,6 +69,16 @@ contains
       allocate (p%artificial(6, 0))
     end if
     allocate (p%history(n_history, n))
+    p%has_walls = .false.
+    if (present(walls)) p%has_walls = walls
+    n_wall = 0
+    if (p%has_walls) n_wall = n
+    allocate (p%wall_normal(dim, n_wall), p%wall_friction(n_wall), p%wall_open_time(n_wall))
+    allocate (p%contact_force(n_wall), p%contact_normal(dim, n_wall), p%contact_friction(n_wall))
+    allocate (p%contact_velocity(dim, n_wall))
+    p%wall_normal = 0.0_dp; p%wall_friction = 0.0_dp; p%wall_open_time = huge(1.0_dp)
+    p%contact_force = 0.0_dp; p%contact_normal = 0.0_dp; p%contact_friction = 0.0_dp
+    p%contact_velocity = 0.0_dp
     p%x = 0.0_dp; p%v = 0.0_dp; p%v_half = 0.0_dp; p%a = 0.0_dp; p%x_dot = 0.0_dp
     p%mass = 0.0_dp; p%rho = 0.0_dp; p%p = 0.0_dp; p%e = 0.0_dp; p%h = 0.0_dp; p%c = 0.0_dp
     p%e_half = 0.0_dp; p%rho_half = 0.0_dp; p%de = 0.0_dp; p%drho = 0.0_dp
@@ -102,6 +122,47 @@ contains
       if (size(p%artificial, 2) > 0) p%artificial = p%artificial(:, order)
     end if
     if (size(p%history, 1) > 0) p%history = p%history(:, order)
+    if (p%has_walls) then
+      p%wall_normal = p%wall_normal(:, order)
+      p%wall_friction = p%wall_friction(order)
+      p%wall_open_time = p%wall_open_time(order)
+      p%contact_force = p%contact_force(order)
+      p%contact_normal = p%contact_normal(:, order)
+      p%contact_friction = p%contact_friction(order)
+      p%contact_velocity = p%contact_velocity(:, order)
+    end if
   end subroutine reorder_particles
+
+  !> Keep only the particles where `keep` is true (in their present order): particles that left
+  !> the domain, or the wall particles of an opening that has opened, are removed.
+  subroutine keep_particles(p, keep)
+    type(particles_t), intent(inout) :: p
+    logical, intent(in) :: keep(:)
+    integer, allocatable :: order(:)
+    integer :: k
+
+    order = pack([(k, k = 1, p%n)], keep)
+    call reorder_particles(p, order)
+    p%n = size(order)
+  end subroutine keep_particles
+
+  !> Particle indices in increasing id order: output is written in id order whatever the
+  !> storage order (position-code sorting) and after removals (ids then have gaps).
+  function id_order(p) result(order)
+    type(particles_t), intent(in) :: p
+    integer, allocatable :: order(:), slot(:)
+    integer :: i
+
+    if (p%n == 0) then
+      allocate (order(0))
+      return
+    end if
+    allocate (slot(maxval(p%id)))
+    slot = 0
+    do i = 1, p%n
+      slot(p%id(i)) = i
+    end do
+    order = pack(slot, slot > 0)
+  end function id_order
 
 end module particles

@@ -1,0 +1,157 @@
+"""Walls of virtual particles: Coulomb friction, moving walls, openings and particle removal.
+
+The inclined wall is modelled by tilting gravity over a horizontal floor: in the frame of the
+incline the two problems are the same, and a lattice-aligned floor keeps the wall layers exact.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from pysph_fortran import Results, run
+
+G = 9.81
+DX = 0.005
+
+
+def block_case(tmp_path, name, gravity, friction, t_end, floor_velocity=0.0, gate_time=0.0, domain=False,
+               output=0.01):
+    """An elastic block 0.1 x 0.05 m (rho 1000, E 1 MPa) on a floor of three wall layers."""
+    text = f"""
+&run
+  name = '{name}'
+  dimension = 2
+  t_end = {t_end}
+  cfl = 0.3
+  output_interval = {output}
+  gravity = {gravity[0]!r}, {gravity[1]!r}
+"""
+    if domain:
+        text += "  domain_min = -0.2, -0.2\n  domain_max = 0.8, 0.2\n"
+    text += f"""/
+&sph
+  density = 'continuity'
+  search = 'cell_list'
+  h_factor = 1.2
+/
+&material
+  id = 1
+  model = 'elastic'
+  reference_density = 1000.0
+  youngs_modulus = 1.0e6
+  poisson_ratio = 0.3
+/
+&particles
+  shape = 'rectangle'
+  x_min = 0.0, 0.0
+  x_max = 0.1, 0.05
+  spacing = {DX}
+  density = 1000.0
+/
+"""
+    floors = [(-0.1, 0.6, 0.0)]
+    if gate_time > 0:
+        # a gate under the block (opening at gate_time) between two fixed floor parts
+        floors = [(-0.1, -0.02, 0.0), (0.12, 0.6, 0.0), (-0.02, 0.12, gate_time)]
+    for x0, x1, opens in floors:
+        text += f"""&particles
+  shape = 'rectangle'
+  x_min = {x0}, {-3 * DX}
+  x_max = {x1}, 0.0
+  spacing = {DX}
+  density = 1000.0
+  wall = .true.
+  wall_normal = 0, 1
+  friction = {friction}
+  velocity = {floor_velocity}, 0
+"""
+        if opens > 0:
+            text += f"  open_time = {opens}\n"
+        text += "/\n"
+    path = tmp_path / f"{name}.nml"
+    path.write_text(text)
+    return path
+
+
+def block_track(results):
+    """Times and mean x, vx of the block (real particles) in each frame."""
+    times, x, vx, mass = [], [], [], []
+    for k in range(len(results)):
+        frame = results.frame(k)
+        real = frame["type"] == 1
+        times.append(results.time(k))
+        x.append(frame["x"][real].mean() if real.any() else np.nan)
+        vx.append(frame["vx"][real].mean() if real.any() else np.nan)
+        mass.append(frame["mass"][real].sum())
+    return np.array(times), np.array(x), np.array(vx), np.array(mass)
+
+
+def fitted_acceleration(t, x, t_from):
+    """Least-squares x = x0 + v0 t + a t^2 / 2 over t >= t_from (the elastic block rings a little)."""
+    use = t >= t_from
+    coefficients = np.polyfit(t[use], x[use], 2)
+    return 2.0 * coefficients[0]
+
+
+@pytest.mark.parametrize("friction, degrees", [(0.0, 30.0), (0.3, 30.0), (0.5, 30.0)])
+def test_block_slides_at_g_sin_minus_mu_cos(tmp_path, friction, degrees):
+    theta = math.radians(degrees)
+    gravity = (G * math.sin(theta), -G * math.cos(theta))
+    results = run(block_case(tmp_path, "slide", gravity, friction, t_end=0.25))
+    assert results.status == "completed"
+    t, x, _, _ = block_track(results)
+    expected = G * (math.sin(theta) - friction * math.cos(theta))
+    measured = fitted_acceleration(t, x, 0.05)
+    # issue 5: within 5% of g (sin theta - mu cos theta)
+    assert measured == pytest.approx(expected, rel=0.05), (measured, expected)
+
+
+def test_block_stays_put_below_the_friction_angle(tmp_path):
+    friction, theta = 0.3, math.radians(10.0)   # tan(10 deg) = 0.176 < 0.3
+    gravity = (G * math.sin(theta), -G * math.cos(theta))
+    results = run(block_case(tmp_path, "stick", gravity, friction, t_end=0.25))
+    t, x, vx, _ = block_track(results)
+    # Without friction the block would have slid g sin(theta) t^2 / 2 = 53 mm; it moves by its
+    # elastic shear only (a few hundredths of a millimetre), and is at rest at the end.
+    assert abs(x[-1] - x[0]) < 1.0e-4
+    assert abs(vx[-1]) < 1.0e-3
+
+
+def test_moving_floor_drags_block_up_to_its_speed(tmp_path):
+    """A floor moving at 0.2 m/s under a block at rest: kinetic friction accelerates it at mu g
+    until it moves with the floor (after 0.2 / (0.3 g) = 0.068 s), then it rides along."""
+    speed, friction = 0.2, 0.3
+    results = run(block_case(tmp_path, "conveyor", (0.0, -G), friction, t_end=0.15, floor_velocity=speed,
+                             output=0.005))
+    t, x, vx, _ = block_track(results)
+    slipping = (t > 0.01) & (t < 0.055)
+    slope = np.polyfit(t[slipping], vx[slipping], 1)[0]
+    assert slope == pytest.approx(friction * G, rel=0.05)
+    assert vx[-1] == pytest.approx(speed, rel=0.02)
+    # the floor particles moved with their prescribed velocity
+    frame0, frame1 = results.frame(0), results.frame(-1)
+    wall = frame0["type"] == 2
+    assert np.allclose(frame1["x"][frame1["type"] == 2] - frame0["x"][wall], speed * t[-1], atol=1e-12)
+
+
+def test_gate_opens_and_block_leaves_the_domain(tmp_path):
+    gate = 0.05
+    results = run(block_case(tmp_path, "outlet", (0.0, -G), 0.3, t_end=0.3, gate_time=gate, domain=True))
+    assert results.status == "completed"
+    t, _, _, mass = block_track(results)
+    removed = results.removed_mass()
+    block_mass = mass[0]
+    before = t < gate
+    # resting on the closed gate nothing leaves; the wall particles of the gate are gone after it opens
+    assert np.all(removed[before] == 0.0)
+    assert np.all(mass[before] == pytest.approx(block_mass))
+    walls = [int(np.sum(results.frame(k)["type"] == 2)) for k in range(len(results))]
+    gate_particles = walls[0] - walls[-1]
+    assert gate_particles == 3 * round(0.14 / DX)
+    # a block falling from rest needs sqrt(2 * 0.2 / g) = 0.2 s to reach the domain's bottom at -0.2 m
+    assert removed[-1] == pytest.approx(block_mass, rel=1e-12)
+    assert mass[-1] == 0.0
+    assert np.all(np.diff(removed) >= 0.0)
+    # every frame holds ids in increasing order, with the removed ones missing
+    last = results.frame(-1)
+    assert np.all(np.diff(last["id"]) > 0)
