@@ -20,12 +20,13 @@ module api_backend
   use von_mises, only: von_mises_return
   use elastic_solid, only: elastic_pressure
   use krieg, only: krieg_pressure, krieg_return
+  use drucker_prager, only: drucker_prager_return
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
   public :: backend_time_search, backend_time_resort, backend_field_names, backend_material_point
-  public :: backend_krieg_point
+  public :: backend_krieg_point, backend_drucker_prager_point
 
   integer, parameter :: message_length = 2048
 
@@ -399,7 +400,7 @@ contains
     status = status_case_error
     if (.not. valid_handle(handle)) return
     sim => get_simulation(handle)
-    list = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls)
+    list = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls, size(sim%p%volume_strain) > 0)
     do k = 1, size(list)
       names = trim(names) // ' ' // trim(list(k))
     end do
@@ -467,6 +468,40 @@ contains
       volumetric_strain(k) = eps_v
     end do
   end subroutine backend_krieg_point
+
+  !> A Drucker-Prager material point along velocity gradients, integrated as the solver does:
+  !> the deviator by the Jaumann rate with G, eps_v from -tr(L), p = K (eps_v - eps_v^p), then
+  !> the return mapping (drucker_prager module). Tension positive stress = s - p I.
+  subroutine backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
+      velocity_gradients, stress, pressure, plastic_strain, plastic_volume, status)
+    real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
+    real(dp), intent(in) :: velocity_gradients(:, :, :)
+    real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:), plastic_volume(:)
+    integer, intent(out) :: status
+    real(dp) :: s(6), eps_v, eps_p, p, strain
+    integer :: step
+
+    status = status_ok
+    if (shear_modulus <= 0.0_dp .or. bulk_modulus <= 0.0_dp .or. alpha < 0.0_dp .or. k < 0.0_dp) then
+      status = status_case_error
+      return
+    end if
+    s = 0.0_dp
+    eps_v = 0.0_dp
+    eps_p = 0.0_dp
+    strain = 0.0_dp
+    do step = 1, size(velocity_gradients, 3)
+      s = s + dt * jaumann_rate(shear_modulus, s, velocity_gradients(:, :, step))
+      eps_v = eps_v - dt * (velocity_gradients(1, 1, step) + velocity_gradients(2, 2, step) + &
+        velocity_gradients(3, 3, step))
+      p = bulk_modulus * (eps_v - eps_p)
+      call drucker_prager_return(bulk_modulus, shear_modulus, alpha, k, alpha_psi, p, s, eps_p, strain)
+      stress(:, step) = s
+      pressure(step) = p
+      plastic_strain(step) = strain
+      plastic_volume(step) = eps_p
+    end do
+  end subroutine backend_drucker_prager_point
 
   subroutine backend_threads(threads)
     !$ use omp_lib, only: omp_get_max_threads

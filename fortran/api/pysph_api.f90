@@ -7,12 +7,13 @@ module pysph_api
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
     backend_check_pairs, backend_time_search, backend_time_resort, backend_field_names, backend_material_point, &
-    backend_krieg_point
+    backend_krieg_point, backend_drucker_prager_point
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
   public :: api_time_search, api_time_resort, api_field_names, api_material_point, api_krieg_point
+  public :: api_drucker_prager_point
 
 contains
 
@@ -199,6 +200,19 @@ contains
     call backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
       curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status)
   end subroutine api_krieg_point
+
+  !> One Drucker-Prager material point along velocity gradients L(:, :, k), k = 1..n: deviatoric
+  !> stress, pressure, equivalent plastic strain and plastic volumetric strain after each step.
+  subroutine api_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, n, &
+      velocity_gradients, stress, pressure, plastic_strain, plastic_volume, status)
+    real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
+    integer, intent(in) :: n
+    real(dp), intent(in) :: velocity_gradients(3, 3, n)
+    real(dp), intent(out) :: stress(6, n), pressure(n), plastic_strain(n), plastic_volume(n)
+    integer, intent(out) :: status
+    call backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
+      velocity_gradients, stress, pressure, plastic_strain, plastic_volume, status)
+  end subroutine api_drucker_prager_point
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
   subroutine api_threads(threads)

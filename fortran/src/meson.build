@@ -25,6 +25,7 @@ srcs += files(
   'materials/elastic_solid.f90',
   'materials/von_mises.f90',
   'materials/krieg.f90',
+  'materials/drucker_prager.f90',
   'materials/material_models.f90',
   'forces/forces.f90',
   'integrate/leapfrog.f90',

@@ -10,10 +10,12 @@ module case_reader
   use kernel, only: kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
   use neighbour_search, only: search_direct, search_cell_list, search_position_code
   use position_code, only: sort_auto, sort_insertion, sort_radix
+  use drucker_prager, only: plane_strain_constants
   use namelist_parser, only: nml_group_t, parse_namelist_file, split_items, lower_case
   use case_type, only: case_t, material_settings_t, generator_settings_t, resolved_param_t, &
     density_summation, &
-    density_continuity, model_ideal_gas, model_elastic, model_von_mises, wall_settings_t, shape_line, shape_rectangle, shape_box, &
+    density_continuity, model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, &
+    wall_settings_t, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file
   implicit none
   private
@@ -243,6 +245,8 @@ contains
     type(material_settings_t), intent(out) :: material
     type(error_t), allocatable, intent(out) :: error
     character(len=:), allocatable :: model
+    character(len=24), parameter :: elastic(5) = [character(len=24) :: 'reference_density', 'bulk_modulus', &
+      'shear_modulus', 'youngs_modulus', 'poisson_ratio']
 
     call get_integer(context, table, 'id', material%id, case, error)
     if (allocated(error)) return
@@ -251,33 +255,207 @@ contains
     select case (model)
     case ('ideal_gas')
       material%model = model_ideal_gas
-      call check_parameters_for(context, "model '" // model // "'", [character(len=24) ::], &
-        [character(len=24) :: 'reference_density', 'bulk_modulus', 'shear_modulus', 'youngs_modulus', &
-        'poisson_ratio', 'yield_stress'], error)
+      call only_parameters(context, "model '" // model // "'", [character(len=24) :: 'gamma'], error)
       if (allocated(error)) return
       call get_real(context, table, 'gamma', material%gamma, case, error)
       if (allocated(error)) return
-    case ('elastic', 'von_mises')
+      return
+    case ('elastic')
       material%model = model_elastic
-      if (model == 'von_mises') material%model = model_von_mises
-      if (model == 'von_mises') then
-        call check_parameters_for(context, "model '" // model // "'", &
-          [character(len=24) :: 'reference_density', 'yield_stress'], [character(len=24) :: 'gamma'], error)
-      else
-        call check_parameters_for(context, "model '" // model // "'", [character(len=24) :: 'reference_density'], &
-          [character(len=24) :: 'gamma', 'yield_stress'], error)
-      end if
-      if (allocated(error)) return
-      call get_real(context, table, 'reference_density', material%reference_density, case, error)
-      if (allocated(error)) return
-      call read_elastic_constants(context, table, case, material, error)
-      if (allocated(error)) return
-      if (material%model == model_von_mises) then
-        call get_real(context, table, 'yield_stress', material%yield_stress, case, error)
-        if (allocated(error)) return
-      end if
+      call only_parameters(context, "model '" // model // "'", elastic, error)
+    case ('von_mises')
+      material%model = model_von_mises
+      call only_parameters(context, "model '" // model // "'", [elastic, [character(len=24) :: 'yield_stress']], &
+        error)
+      if (.not. allocated(error)) call check_parameters_for(context, "model '" // model // "'", &
+        [character(len=24) :: 'yield_stress'], [character(len=24) ::], error)
+    case ('drucker_prager')
+      material%model = model_drucker_prager
+      call only_parameters(context, "model '" // model // "'", [elastic, [character(len=24) :: 'friction_angle', &
+        'cohesion', 'dilatancy_angle', 'dp_alpha', 'dp_k']], error)
+    case ('krieg')
+      material%model = model_krieg
+      call only_parameters(context, "model '" // model // "'", [elastic, [character(len=24) :: 'yield_a0', &
+        'yield_a1', 'yield_a2', 'yield_pressure', 'yield_curve', 'loading_strain', 'loading_pressure', &
+        'pressure_cutoff']], error)
+    end select
+    if (allocated(error)) return
+    call check_parameters_for(context, "model '" // model // "'", [character(len=24) :: 'reference_density'], &
+      [character(len=24) ::], error)
+    if (allocated(error)) return
+    call get_real(context, table, 'reference_density', material%reference_density, case, error)
+    if (allocated(error)) return
+    call read_elastic_constants(context, table, case, material, error)
+    if (allocated(error)) return
+    select case (material%model)
+    case (model_von_mises)
+      call get_real(context, table, 'yield_stress', material%yield_stress, case, error)
+    case (model_drucker_prager)
+      call read_drucker_prager(context, table, case, material, error)
+    case (model_krieg)
+      call read_krieg(context, table, case, material, error)
     end select
   end subroutine read_material
+
+  !> alpha and k directly, or from friction angle and cohesion (plane-strain fit, Bui et al. 2008).
+  subroutine read_drucker_prager(context, table, case, material, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(material_settings_t), intent(inout) :: material
+    type(error_t), allocatable, intent(out) :: error
+    real(dp), parameter :: degree = acos(-1.0_dp) / 180.0_dp
+    real(dp) :: angle, cohesion, ignored
+
+    if (has_entry(context, 'dp_alpha') .or. has_entry(context, 'dp_k')) then
+      call check_parameters_for(context, 'dp_alpha with dp_k', [character(len=16) :: 'dp_alpha', 'dp_k'], &
+        [character(len=16) :: 'friction_angle', 'cohesion'], error)
+      if (allocated(error)) return
+      call get_real(context, table, 'dp_alpha', material%dp_alpha, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'dp_k', material%dp_k, case, error)
+      if (allocated(error)) return
+    else
+      call check_parameters_for(context, "model 'drucker_prager'", [character(len=16) :: 'friction_angle'], &
+        [character(len=16) ::], error)
+      if (allocated(error)) return
+      call get_real(context, table, 'friction_angle', angle, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'cohesion', cohesion, case, error)
+      if (allocated(error)) return
+      call plane_strain_constants(angle * degree, cohesion, material%dp_alpha, material%dp_k)
+    end if
+    call get_real(context, table, 'dilatancy_angle', angle, case, error)
+    if (allocated(error)) return
+    call plane_strain_constants(angle * degree, 0.0_dp, material%dp_alpha_psi, ignored)
+    if (material%dp_alpha_psi > material%dp_alpha) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'dilatancy_angle')) // &
+        '&material: the dilatancy angle must not exceed the friction angle (alpha_psi = ' // &
+        to_text(material%dp_alpha_psi) // ' > alpha = ' // to_text(material%dp_alpha) // ')')
+      return
+    end if
+    if (material%dp_alpha <= 0.0_dp .and. material%dp_k <= 0.0_dp) then
+      call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+        '&material: drucker_prager with alpha = 0 and k = 0 has no strength at all; give a friction angle ' // &
+        'or a cohesion')
+    end if
+  end subroutine read_drucker_prager
+
+  !> Loading curve and yield surface of the Krieg model, checked for physical sense.
+  subroutine read_krieg(context, table, case, material, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(material_settings_t), intent(inout) :: material
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: p_top, j2
+
+    call check_parameters_for(context, "model 'krieg'", [character(len=16) :: 'loading_strain', &
+      'loading_pressure'], [character(len=16) ::], error)
+    if (allocated(error)) return
+    call get_list(context, table, 'loading_strain', material%loading_strain, case, error)
+    if (allocated(error)) return
+    call get_list(context, table, 'loading_pressure', material%loading_pressure, case, error)
+    if (allocated(error)) return
+    call check_table(context, 'loading_strain', material%loading_strain, 'loading_pressure', &
+      material%loading_pressure, .true., error)
+    if (allocated(error)) return
+    if (material%loading_strain(1) < 0.0_dp .or. material%loading_pressure(1) < 0.0_dp) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'loading_strain')) // &
+        '&material: the loading curve must start at a strain and pressure >= 0 (compression positive)')
+      return
+    end if
+    call get_real(context, table, 'pressure_cutoff', material%pressure_cutoff, case, error)
+    if (allocated(error)) return
+    if (has_entry(context, 'yield_pressure') .or. has_entry(context, 'yield_curve')) then
+      call check_parameters_for(context, 'a tabulated yield stress', [character(len=16) :: 'yield_pressure', &
+        'yield_curve'], [character(len=16) :: 'yield_a0', 'yield_a1', 'yield_a2'], error)
+      if (allocated(error)) return
+      call get_list(context, table, 'yield_pressure', material%yield_pressure, case, error)
+      if (allocated(error)) return
+      call get_list(context, table, 'yield_curve', material%yield_curve, case, error)
+      if (allocated(error)) return
+      call check_table(context, 'yield_pressure', material%yield_pressure, 'yield_curve', material%yield_curve, &
+        .false., error)
+      if (allocated(error)) return
+      if (any(material%yield_curve < 0.0_dp)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'yield_curve')) // &
+          '&material: yield_curve must not be negative')
+        return
+      end if
+    else
+      call check_parameters_for(context, "model 'krieg'", [character(len=16) :: 'yield_a0'], &
+        [character(len=16) ::], error)
+      if (allocated(error)) return
+      call get_real(context, table, 'yield_a0', material%yield_a0, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'yield_a1', material%yield_a1, case, error)
+      if (allocated(error)) return
+      call get_real(context, table, 'yield_a2', material%yield_a2, case, error)
+      if (allocated(error)) return
+      ! the yield J2 must not go negative between zero pressure and the top of the loading curve
+      p_top = maxval(material%loading_pressure)
+      j2 = min(material%yield_a0, material%yield_a0 + material%yield_a1 * p_top + material%yield_a2 * p_top**2)
+      if (material%yield_a0 < 0.0_dp .or. j2 < 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'yield_a0')) // &
+          '&material: the yield surface J2 = a0 + a1 p + a2 p^2 goes negative between p = 0 and ' // &
+          to_text(p_top) // ' Pa (J2 = ' // to_text(j2) // ')')
+        return
+      end if
+    end if
+  end subroutine read_krieg
+
+  !> Two columns of a table: same length, the first strictly increasing, the second increasing
+  !> too when `both_increasing`.
+  subroutine check_table(context, first_name, first, second_name, second, both_increasing, error)
+    type(group_context_t), intent(in) :: context
+    character(len=*), intent(in) :: first_name, second_name
+    real(dp), intent(in) :: first(:), second(:)
+    logical, intent(in) :: both_increasing
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k
+
+    if (size(first) /= size(second)) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, second_name)) // &
+        '&material: ' // second_name // ' has ' // to_text(size(second)) // ' values but ' // first_name // &
+        ' has ' // to_text(size(first)))
+      return
+    end if
+    do k = 2, size(first)
+      if (first(k) <= first(k - 1)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, first_name)) // &
+          '&material: ' // first_name // ' must increase; value ' // to_text(k) // ' = ' // to_text(first(k)) // &
+          ' <= ' // to_text(first(k - 1)))
+        return
+      end if
+      if (both_increasing .and. second(k) <= second(k - 1)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, second_name)) // &
+          '&material: ' // second_name // ' must increase (a loading curve that is not increasing has no ' // &
+          'physical sense); value ' // to_text(k) // ' = ' // to_text(second(k)) // ' <= ' // to_text(second(k - 1)))
+        return
+      end if
+    end do
+  end subroutine check_table
+
+  !> Every parameter given in the group besides id and model must be one the model uses.
+  subroutine only_parameters(context, what, allowed, error)
+    type(group_context_t), intent(in) :: context
+    character(len=*), intent(in) :: what
+    character(len=*), intent(in) :: allowed(:)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k
+
+    if (.not. context%present) return
+    do k = 1, size(context%group%entries)
+      associate (key => context%group%entries(k)%key)
+        if (key == 'id' .or. key == 'model') cycle
+        if (any(allowed == key)) cycle
+        call fatal_error(error, status_case_error, where(context%path, context%group%entries(k)%line) // &
+          "&" // context%group%name // ": '" // key // "' is not used by " // what)
+        return
+      end associate
+    end do
+  end subroutine only_parameters
 
   !> K and G directly, or from E and nu: K = E / (3 (1 - 2 nu)), G = E / (2 (1 + nu)).
   subroutine read_elastic_constants(context, table, case, material, error)
@@ -474,9 +652,11 @@ contains
       if (allocated(error)) return
       call get_real(context, table, 'open_time', generator%open_time, case, error)
       if (allocated(error)) return
+      call get_real(context, table, 'reverse_time', generator%reverse_time, case, error)
+      if (allocated(error)) return
     else
       call check_parameters_for(context, 'particles that are not a wall', [character(len=12) ::], &
-        [character(len=12) :: 'wall_normal', 'friction', 'open_time'], error)
+        [character(len=12) :: 'wall_normal', 'friction', 'open_time', 'reverse_time'], error)
       if (allocated(error)) return
     end if
   end subroutine read_generator
@@ -636,6 +816,38 @@ contains
     ! A single value given for a vector that defaults to 0 sets the first component only.
     call record(case, context, def, values=value(1:dim))
   end subroutine get_vector
+
+  !> A table column: 2 to 100 numbers.
+  subroutine get_list(context, table, name, value, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    character(len=*), intent(in) :: name
+    real(dp), allocatable, intent(out) :: value(:)
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat, k
+
+    call lookup(context, table, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n < 2 .or. n > 100) then
+      call bad_value(context, def, raw, line, 'expected 2 to 100 numbers, found ' // to_text(n), error)
+      return
+    end if
+    allocate (value(n))
+    do k = 1, n
+      call read_number(items(k), value(k), iostat)
+      if (iostat /= 0 .or. value(k) /= value(k)) then
+        call bad_value(context, def, raw, line, "value " // to_text(k) // " '" // trim(items(k)) // &
+          "' is not a number", error)
+        return
+      end if
+    end do
+    call record(case, context, def, values=value)
+  end subroutine get_list
 
   !> Find the raw text of a parameter, or its default; fail if a required one is missing.
   subroutine lookup(context, table, name, def, raw, line, error)

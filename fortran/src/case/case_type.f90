@@ -9,11 +9,12 @@ module case_type
   public :: case_t, run_settings_t, sph_settings_t, material_settings_t, generator_settings_t
   public :: resolved_param_t
   public :: density_summation, density_continuity
-  public :: model_ideal_gas, model_elastic, model_von_mises, wall_settings_t
+  public :: model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, wall_settings_t
   public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file
 
   integer, parameter :: density_summation = 1, density_continuity = 2
   integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
+  integer, parameter :: model_drucker_prager = 4, model_krieg = 5
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
   integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6
 
@@ -58,6 +59,14 @@ module case_type
     real(dp) :: bulk_modulus = 0.0_dp
     real(dp) :: shear_modulus = 0.0_dp
     real(dp) :: yield_stress = 0.0_dp
+    ! drucker_prager: f = sqrt(J2) + alpha I1 - k; alpha_psi of the plastic potential
+    real(dp) :: dp_alpha = 0.0_dp, dp_k = 0.0_dp, dp_alpha_psi = 0.0_dp
+    ! krieg: J2 yield a0 + a1 p + a2 p^2, or a tabulated von Mises yield stress against p;
+    ! loading curve p(eps_v); tension cut-off
+    real(dp) :: yield_a0 = 0.0_dp, yield_a1 = 0.0_dp, yield_a2 = 0.0_dp
+    real(dp), allocatable :: yield_pressure(:), yield_curve(:)
+    real(dp), allocatable :: loading_strain(:), loading_pressure(:)
+    real(dp) :: pressure_cutoff = 0.0_dp
   end type material_settings_t
 
   !> A rigid frictionless plane: particles see their mirror images across it.
@@ -85,6 +94,7 @@ module case_type
     real(dp) :: wall_normal(3) = 0.0_dp   !< unit normal into the material
     real(dp) :: friction = 0.0_dp
     real(dp) :: open_time = 0.0_dp        !< 0 = never opens
+    real(dp) :: reverse_time = 0.0_dp     !< 0 = never reverses
   end type generator_settings_t
 
   !> A parameter as resolved (given or defaulted), recorded in the results file.

@@ -7,13 +7,14 @@ module parameters
   implicit none
   private
   public :: param_def_t, parameter_table, find_parameter, describe_parameters, known_groups, allowed_text
-  public :: kind_real, kind_integer, kind_string, kind_logical, kind_real_vector
+  public :: kind_real, kind_integer, kind_string, kind_logical, kind_real_vector, kind_real_list
 
   integer, parameter :: kind_real = 1
   integer, parameter :: kind_integer = 2
   integer, parameter :: kind_string = 3
   integer, parameter :: kind_logical = 4
   integer, parameter :: kind_real_vector = 5   !< one to three reals (x, y, z)
+  integer, parameter :: kind_real_list = 6     !< a table column: two to 100 reals
 
   character(len=*), parameter :: known_groups = 'run|sph|material|particles|wall'
 
@@ -136,8 +137,9 @@ contains
       entry('material', 'id', kind_integer, '-', '', 'material number, referenced by &particles', &
             ge=1.0_dp, le=1000.0_dp, required=.true.), &
       entry('material', 'model', kind_string, '-', '', &
-            'constitutive model: ideal gas; elastic solid; elastic-perfectly-plastic von Mises solid', &
-            choices='ideal_gas|elastic|von_mises', required=.true.), &
+            'constitutive model: ideal gas; elastic solid; elastic-perfectly-plastic von Mises solid; ' // &
+            'Drucker-Prager granular solid; Krieg soil/concrete model (pellets)', &
+            choices='ideal_gas|elastic|von_mises|drucker_prager|krieg', required=.true.), &
       entry('material', 'gamma', kind_real, '-', '1.4', 'ideal_gas: ratio of specific heats', &
             gt=1.0_dp, le=10.0_dp), &
       entry('material', 'reference_density', kind_real, 'kg/m^3', '', &
@@ -150,6 +152,32 @@ contains
             gt=-1.0_dp, lt=0.5_dp), &
       entry('material', 'yield_stress', kind_real, 'Pa', '', 'von_mises: yield stress sigma_y (required)', &
             gt=0.0_dp), &
+      entry('material', 'friction_angle', kind_real, 'deg', '', &
+            'drucker_prager: friction angle phi; alpha, k from phi and cohesion by the plane-strain fit', &
+            ge=0.0_dp, lt=90.0_dp), &
+      entry('material', 'cohesion', kind_real, 'Pa', '0', 'drucker_prager: cohesion c (with friction_angle)', &
+            ge=0.0_dp), &
+      entry('material', 'dilatancy_angle', kind_real, 'deg', '0', &
+            'drucker_prager: dilatancy angle psi (plastic potential; 0 = no plastic volume change)', &
+            ge=0.0_dp, lt=90.0_dp), &
+      entry('material', 'dp_alpha', kind_real, '-', '', &
+            'drucker_prager: alpha of f = sqrt(J2) + alpha I1 - k, given directly (with dp_k)', ge=0.0_dp), &
+      entry('material', 'dp_k', kind_real, 'Pa', '', 'drucker_prager: k, given directly (with dp_alpha)', &
+            ge=0.0_dp), &
+      entry('material', 'yield_a0', kind_real, 'Pa^2', '', &
+            'krieg: a0 of the yield surface J2 = a0 + a1 p + a2 p^2 (or give yield_pressure, yield_curve)'), &
+      entry('material', 'yield_a1', kind_real, 'Pa', '0', 'krieg: a1 of J2 = a0 + a1 p + a2 p^2'), &
+      entry('material', 'yield_a2', kind_real, '-', '0', 'krieg: a2 of J2 = a0 + a1 p + a2 p^2'), &
+      entry('material', 'yield_pressure', kind_real_list, 'Pa', '', &
+            'krieg: pressures of a tabulated von Mises yield stress (increasing; with yield_curve)'), &
+      entry('material', 'yield_curve', kind_real_list, 'Pa', '', &
+            'krieg: von Mises yield stress at each yield_pressure (piecewise linear, >= 0)'), &
+      entry('material', 'loading_strain', kind_real_list, '-', '', &
+            'krieg: volumetric strains -ln(V/V0) of the loading curve (increasing, from 0; required)'), &
+      entry('material', 'loading_pressure', kind_real_list, 'Pa', '', &
+            'krieg: pressure at each loading_strain (increasing; required); unloading uses bulk_modulus'), &
+      entry('material', 'pressure_cutoff', kind_real, 'Pa', '0', &
+            'krieg: tension cut-off; below it p = cut-off and the deviator is zeroed', le=0.0_dp), &
       ! ---- &particles: one group per particle generator
       entry('particles', 'shape', kind_string, '-', '', &
             'generator: a lattice filling x_min..x_max (line 1D, rectangle 2D, box 3D), a disc or ' // &
@@ -193,6 +221,9 @@ contains
             ge=0.0_dp, le=100.0_dp), &
       entry('particles', 'open_time', kind_real, 's', '0', &
             'wall: time at which these wall particles are removed (an outlet opens); 0 = never', ge=0.0_dp), &
+      entry('particles', 'reverse_time', kind_real, 's', '0', &
+            'wall: time at which the wall velocity reverses (a piston that loads, then unloads); 0 = never', &
+            ge=0.0_dp), &
       ! ---- &wall: rigid frictionless planes, one group per wall
       entry('wall', 'point', kind_real_vector, 'm', '0', 'a point on the wall plane'), &
       entry('wall', 'normal', kind_real_vector, '-', '', &
@@ -241,6 +272,8 @@ contains
       end if
       if (def%kind == kind_real_vector) then
         text = '1 to 3 numbers'
+      else if (def%kind == kind_real_list) then
+        text = '2 to 100 numbers'
       else if (len(text) == 0) then
         text = 'any number'
       end if

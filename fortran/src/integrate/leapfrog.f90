@@ -31,6 +31,8 @@ contains
       p%stress_half = p%stress
       p%stress_rate = 0.0_dp
     end if
+    p%volume_strain_half = p%volume_strain
+    p%volume_strain_rate = 0.0_dp
   end subroutine start_leapfrog
 
   subroutine predict(p, dt_previous, integrate_density)
@@ -39,14 +41,18 @@ contains
     logical, intent(in) :: integrate_density
     integer :: i
     real(dp) :: half
+    logical :: volumetric
 
     half = 0.5_dp * dt_previous
-    !$omp parallel do default(none) shared(p, half, integrate_density) private(i) schedule(static) if(p%n >= parallel_light)
+    volumetric = size(p%volume_strain) > 0
+    !$omp parallel do default(none) shared(p, half, integrate_density, volumetric) private(i) schedule(static) &
+    !$omp if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_fixed) p%v(:, i) = p%v_half(:, i) + half * p%a(:, i)
       p%e(i) = p%e_half(i) + half * p%de(i)
       if (integrate_density) p%rho(i) = p%rho_half(i) + half * p%drho(i)
       if (p%strength) p%stress(:, i) = p%stress_half(:, i) + half * p%stress_rate(:, i)
+      if (volumetric) p%volume_strain(i) = p%volume_strain_half(i) + half * p%volume_strain_rate(i)
     end do
     !$omp end parallel do
   end subroutine predict
@@ -57,14 +63,18 @@ contains
     logical, intent(in) :: integrate_density
     integer :: i
     real(dp) :: span
+    logical :: volumetric
 
     span = 0.5_dp * (dt_previous + dt)
-    !$omp parallel do default(none) shared(p, span, integrate_density) private(i) schedule(static) if(p%n >= parallel_light)
+    volumetric = size(p%volume_strain) > 0
+    !$omp parallel do default(none) shared(p, span, integrate_density, volumetric) private(i) schedule(static) &
+    !$omp if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_fixed) p%v_half(:, i) = p%v_half(:, i) + span * p%a(:, i)
       p%e_half(i) = p%e_half(i) + span * p%de(i)
       if (integrate_density) p%rho_half(i) = p%rho_half(i) + span * p%drho(i)
       if (p%strength) p%stress_half(:, i) = p%stress_half(:, i) + span * p%stress_rate(:, i)
+      if (volumetric) p%volume_strain_half(i) = p%volume_strain_half(i) + span * p%volume_strain_rate(i)
     end do
     !$omp end parallel do
   end subroutine kick

@@ -45,10 +45,14 @@ contains
     p = pressure(k) + (pressure(k + 1) - pressure(k)) * (eps - strain(k)) / (strain(k + 1) - strain(k))
   end function on_curve
 
-  !> Tension cut-off and radial return of the deviator onto J2 = a0 + a1 p + a2 p^2.
-  pure subroutine krieg_return(a0, a1, a2, pressure_cutoff, p, s)
+  !> Tension cut-off and radial return of the deviator onto the yield surface: J2 = a0 + a1 p +
+  !> a2 p^2, or, given the table (yield_pressure, yield_curve), J2 = sigma_y(p)^2 / 3 with the von
+  !> Mises yield stress sigma_y interpolated linearly in p (held constant beyond the table; Paper C
+  !> fits its pellets this way).
+  pure subroutine krieg_return(a0, a1, a2, pressure_cutoff, p, s, yield_pressure, yield_curve)
     real(dp), intent(in) :: a0, a1, a2, pressure_cutoff
     real(dp), intent(inout) :: p, s(6)
+    real(dp), intent(in), optional :: yield_pressure(:), yield_curve(:)
     real(dp) :: j2, j2_yield
 
     if (p <= pressure_cutoff) then
@@ -56,7 +60,11 @@ contains
       s = 0.0_dp
       return
     end if
-    j2_yield = max(a0 + a1 * p + a2 * p * p, 0.0_dp)
+    if (present(yield_pressure) .and. present(yield_curve)) then
+      j2_yield = tabulated(yield_pressure, yield_curve, p)**2 / 3.0_dp
+    else
+      j2_yield = max(a0 + a1 * p + a2 * p * p, 0.0_dp)
+    end if
     j2 = second_invariant(s)
     if (j2 > j2_yield) then
       if (j2_yield > 0.0_dp) then
@@ -66,5 +74,23 @@ contains
       end if
     end if
   end subroutine krieg_return
+
+  !> Piecewise-linear table lookup, constant beyond its ends.
+  pure real(dp) function tabulated(x, y, at) result(value)
+    real(dp), intent(in) :: x(:), y(:), at
+    integer :: k
+
+    if (at <= x(1)) then
+      value = y(1)
+      return
+    end if
+    do k = 2, size(x)
+      if (at <= x(k)) then
+        value = y(k - 1) + (y(k) - y(k - 1)) * (at - x(k - 1)) / (x(k) - x(k - 1))
+        return
+      end if
+    end do
+    value = y(size(y))
+  end function tabulated
 
 end module krieg

@@ -10,10 +10,10 @@ module particle_setup
   use kinds, only: dp
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
-  use case_type, only: case_t, generator_settings_t, shape_line, shape_rectangle, shape_box, &
+  use case_type, only: case_t, generator_settings_t, model_krieg, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file
   use particles, only: particles_t, allocate_particles, type_real, type_fixed, type_virtual
-  use material_models, only: has_strength
+  use material_models, only: has_strength, has_volume_strain, n_history_of
   implicit none
   private
   public :: create_particles
@@ -56,8 +56,9 @@ contains
     end do
 
     call allocate_particles(p, total, dim, any(has_strength(case%materials%model)), &
-      case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), 0, &
-      walls=any(case%generators%wall))
+      case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), &
+      n_history_of(case%materials), walls=any(case%generators%wall), &
+      volumetric=any(has_volume_strain(case%materials%model)))
     next = 0
     do g = 1, size(case%generators)
       associate (gen => case%generators(g))
@@ -81,11 +82,19 @@ contains
           p%material(next) = gen%material_index
           p%spacing(next) = gen%spacing
           if (gen%fixed) p%v(1:dim, next) = 0.0_dp
+          associate (mat => case%materials(gen%material_index))
+            ! eps_v = ln(rho/rho0) of the initial state; Krieg starts on its loading curve
+            if (has_volume_strain(mat%model)) then
+              p%volume_strain(next) = log(gen%density / mat%reference_density)
+              if (mat%model == model_krieg) p%history(1, next) = max(p%volume_strain(next), 0.0_dp)
+            end if
+          end associate
           if (gen%wall) then
             p%ptype(next) = type_virtual
             p%wall_normal(1:dim, next) = gen%wall_normal(1:dim)
             p%wall_friction(next) = gen%friction
             if (gen%open_time > 0.0_dp) p%wall_open_time(next) = gen%open_time
+            if (gen%reverse_time > 0.0_dp) p%wall_reverse_time(next) = gen%reverse_time
           end if
         end do
       end associate

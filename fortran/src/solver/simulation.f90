@@ -121,7 +121,7 @@ contains
     continuity = sim%case%sph%density == density_continuity
     t0 = clock()
     call predict(sim%p, sim%dt_previous, continuity)
-    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, sim%p%stress, .false.)
+    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .false.)
     call add_time(sim, phase_update, t0)
     call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
       sim%order, reorder)
@@ -202,7 +202,7 @@ contains
     continuity = sim%case%sph%density == density_continuity
     call apply_wall_friction(sim%p, 0.5_dp * (sim%dt_previous + dt))
     call kick(sim%p, sim%dt_previous, dt, continuity)
-    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, sim%p%stress_half, .true.)
+    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
       call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
       call drift(sim%p, dt, .true.)
@@ -234,6 +234,17 @@ contains
 
     if (.not. (sim%case%run%has_domain .or. sim%p%has_walls)) return
     dim = sim%p%dim
+    if (sim%p%has_walls) then
+      ! pistons that reverse: from the step that reaches reverse_time on, the wall moves back
+      do i = 1, sim%p%n
+        if (sim%p%ptype(i) /= type_virtual) cycle
+        if (sim%time >= sim%p%wall_reverse_time(i) * (1.0_dp - 1.0e-12_dp)) then
+          sim%p%v(:, i) = -sim%p%v(:, i)
+          sim%p%v_half(:, i) = -sim%p%v_half(:, i)
+          sim%p%wall_reverse_time(i) = huge(1.0_dp)
+        end if
+      end do
+    end if
     allocate (keep(sim%p%n))
     keep = .true.
     do i = 1, sim%p%n
@@ -354,7 +365,7 @@ contains
       end do
     end if
     if (.not. sim%has_output) return
-    real_names = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls)
+    real_names = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls, size(sim%p%volume_strain) > 0)
     allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, 3))
     do k = 1, size(real_names)
       call simulation_field(sim, trim(real_names(k)), real_fields(:, k), error)
@@ -399,9 +410,9 @@ contains
 
   !> Names of the real per-particle fields written to each frame: solids add the deviatoric
   !> stress components the dimension uses, the von Mises stress and the plastic strain.
-  function field_names(dim, strength, walls) result(names)
+  function field_names(dim, strength, walls, volumetric) result(names)
     integer, intent(in) :: dim
-    logical, intent(in) :: strength, walls
+    logical, intent(in) :: strength, walls, volumetric
     character(len=16), allocatable :: names(:)
     character(len=16), parameter :: position(3) = [character(len=16) :: 'x', 'y', 'z']
     character(len=16), parameter :: velocity(3) = [character(len=16) :: 'vx', 'vy', 'vz']
@@ -418,6 +429,7 @@ contains
       names = [names, [character(len=16) :: 'sxx', 'syy', 'szz', 'sxy', 'syz', 'szx']]
     end select
     names = [names, [character(len=16) :: 'von_mises', 'plastic_strain']]
+    if (volumetric) names = [names, [character(len=16) :: 'volume_strain']]
   end function field_names
 
   !> One field of the synchronised state, in increasing particle-id order, as reals.
@@ -466,6 +478,13 @@ contains
       values = sim%p%mass(order)
     case ('c')
       values = sim%p%c(order)
+    case ('volume_strain')
+      if (size(sim%p%volume_strain) == 0) then
+        call fatal_error(error, status_case_error, "field 'volume_strain' exists only with drucker_prager " // &
+          "or krieg materials")
+        return
+      end if
+      values = sim%p%volume_strain(order)
     case ('wall_force')
       if (.not. sim%p%has_walls) then
         call fatal_error(error, status_case_error, "field 'wall_force' exists only with wall particles")

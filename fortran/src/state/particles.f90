@@ -31,25 +31,29 @@ module particles
     real(dp), allocatable :: plastic_strain(:)
     real(dp), allocatable :: artificial(:, :)
     real(dp), allocatable :: history(:, :)
+    ! Models whose pressure follows the logarithmic volumetric strain eps_v (compression
+    ! positive; Drucker-Prager, Krieg) integrate it like the stress: at t_n, the half step and
+    ! its rate -tr(grad v). Zero-sized otherwise.
+    real(dp), allocatable :: volume_strain(:), volume_strain_half(:), volume_strain_rate(:)
     logical :: strength = .false.
     ! Walls of virtual particles (zero-sized unless the case has them). A virtual particle has
     ! its wall's unit normal into the material, friction coefficient and opening time; a real
     ! particle next to a wall gets, at each evaluation, the normal force per unit mass the walls
     ! push it with, and the force-weighted wall normal, friction and wall velocity.
     logical :: has_walls = .false.
-    real(dp), allocatable :: wall_normal(:, :), wall_friction(:), wall_open_time(:)
+    real(dp), allocatable :: wall_normal(:, :), wall_friction(:), wall_open_time(:), wall_reverse_time(:)
     real(dp), allocatable :: contact_force(:), contact_normal(:, :), contact_friction(:)
     real(dp), allocatable :: contact_velocity(:, :)
   end type particles_t
 
 contains
 
-  subroutine allocate_particles(p, n, dim, strength, artificial_stress, n_history, walls)
+  subroutine allocate_particles(p, n, dim, strength, artificial_stress, n_history, walls, volumetric)
     type(particles_t), intent(out) :: p
     integer, intent(in) :: n, dim, n_history
     logical, intent(in) :: strength, artificial_stress
-    logical, intent(in), optional :: walls
-    integer :: n_solid, n_wall
+    logical, intent(in), optional :: walls, volumetric
+    integer :: n_solid, n_wall, n_volume
 
     p%n = n
     p%dim = dim
@@ -69,11 +73,19 @@ contains
       allocate (p%artificial(6, 0))
     end if
     allocate (p%history(n_history, n))
+    n_volume = 0
+    if (present(volumetric)) then
+      if (volumetric) n_volume = n
+    end if
+    allocate (p%volume_strain(n_volume), p%volume_strain_half(n_volume), p%volume_strain_rate(n_volume))
+    p%volume_strain = 0.0_dp; p%volume_strain_half = 0.0_dp; p%volume_strain_rate = 0.0_dp
     p%has_walls = .false.
     if (present(walls)) p%has_walls = walls
     n_wall = 0
     if (p%has_walls) n_wall = n
     allocate (p%wall_normal(dim, n_wall), p%wall_friction(n_wall), p%wall_open_time(n_wall))
+    allocate (p%wall_reverse_time(n_wall))
+    p%wall_reverse_time = huge(1.0_dp)
     allocate (p%contact_force(n_wall), p%contact_normal(dim, n_wall), p%contact_friction(n_wall))
     allocate (p%contact_velocity(dim, n_wall))
     p%wall_normal = 0.0_dp; p%wall_friction = 0.0_dp; p%wall_open_time = huge(1.0_dp)
@@ -122,10 +134,16 @@ contains
       if (size(p%artificial, 2) > 0) p%artificial = p%artificial(:, order)
     end if
     if (size(p%history, 1) > 0) p%history = p%history(:, order)
+    if (size(p%volume_strain) > 0) then
+      p%volume_strain = p%volume_strain(order)
+      p%volume_strain_half = p%volume_strain_half(order)
+      p%volume_strain_rate = p%volume_strain_rate(order)
+    end if
     if (p%has_walls) then
       p%wall_normal = p%wall_normal(:, order)
       p%wall_friction = p%wall_friction(order)
       p%wall_open_time = p%wall_open_time(order)
+      p%wall_reverse_time = p%wall_reverse_time(order)
       p%contact_force = p%contact_force(order)
       p%contact_normal = p%contact_normal(:, order)
       p%contact_friction = p%contact_friction(order)

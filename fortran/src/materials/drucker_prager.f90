@@ -1,0 +1,76 @@
+!> Drucker-Prager elastic-plastic solid for granular materials, as a pure point update.
+!> Yield function, tension positive (Bui, Fukagawa, Sako & Ohno 2008, IJNAMG 32:1537, Eq. 20):
+!>   f = sqrt(J2) + alpha I1 - k,  I1 = tr(sigma) = -3 p,
+!> so with the pressure p positive in compression f = sqrt(J2) - 3 alpha p - k. Plane-strain
+!> constants from the friction angle phi and cohesion c (Bui et al. 2008, Eq. 21):
+!>   alpha = tan(phi) / sqrt(9 + 12 tan^2 phi),  k = 3 c / sqrt(9 + 12 tan^2 phi),
+!> and alpha_psi from the dilatancy angle psi by the same law (plastic potential
+!> g = sqrt(J2) + alpha_psi I1; psi = 0 gives no plastic volume change).
+!>
+!> Pressure from the logarithmic volumetric strain eps_v (compression positive, integrated from
+!> -tr of the velocity gradient) less its plastic part: p = K (eps_v - eps_v^p).
+!> Return mapping of the elastic trial state (closed form for this cone):
+!> - past the apex (3 alpha p + k < 0, the material would carry tension it cannot): tension
+!>   cracking, the normal stresses are moved back to the apex p = -k / (3 alpha) and the
+!>   deviator, which the apex cannot carry, is zeroed (Bui et al. 2008, Sect. 3.3);
+!> - outside the cone: d_lambda = f / (G + 9 alpha alpha_psi K); sqrt(J2) is reduced by
+!>   G d_lambda (the deviator scaled radially) and p raised by 3 K alpha_psi d_lambda. With
+!>   psi = 0 this is exactly Bui's stress scaling s <- s (3 alpha p + k) / sqrt(J2).
+!> eps_v^p takes up the change of p; the equivalent plastic strain grows by d_lambda / sqrt(3).
+module drucker_prager
+  use kinds, only: dp
+  use stress_tensor, only: second_invariant
+  implicit none
+  private
+  public :: plane_strain_constants, drucker_prager_return
+
+contains
+
+  !> alpha and k of the plane-strain fit from an angle (radians) and a cohesion.
+  pure subroutine plane_strain_constants(angle, cohesion, alpha, k)
+    real(dp), intent(in) :: angle, cohesion
+    real(dp), intent(out) :: alpha, k
+    real(dp) :: t, root
+
+    t = tan(angle)
+    root = sqrt(9.0_dp + 12.0_dp * t * t)
+    alpha = t / root
+    k = 3.0_dp * cohesion / root
+  end subroutine plane_strain_constants
+
+  !> Return (p, s) to the yield cone; eps_v^p and the equivalent plastic strain are updated.
+  pure subroutine drucker_prager_return(bulk_modulus, shear_modulus, alpha, k, alpha_psi, p, s, &
+      plastic_volume, plastic_strain)
+    real(dp), intent(in) :: bulk_modulus, shear_modulus, alpha, k, alpha_psi
+    real(dp), intent(inout) :: p, s(6), plastic_volume, plastic_strain
+    real(dp) :: q, f, d_lambda, q_new, p_trial, p_apex
+
+    p_trial = p
+    q = sqrt(max(second_invariant(s), 0.0_dp))
+    if (alpha > 0.0_dp) then
+      p_apex = -k / (3.0_dp * alpha)
+      if (p < p_apex) then
+        p = p_apex
+        plastic_strain = plastic_strain + q / (sqrt(3.0_dp) * shear_modulus)
+        s = 0.0_dp
+        plastic_volume = plastic_volume + (p_trial - p) / bulk_modulus
+        return
+      end if
+    end if
+    f = q - 3.0_dp * alpha * p - k
+    if (f <= 0.0_dp) return
+    d_lambda = f / (shear_modulus + 9.0_dp * alpha * alpha_psi * bulk_modulus)
+    q_new = q - shear_modulus * d_lambda
+    p = p + 3.0_dp * bulk_modulus * alpha_psi * d_lambda
+    if (q_new <= 0.0_dp .and. alpha > 0.0_dp) then
+      ! the return passes the apex (possible only with dilatancy): stop there
+      p = -k / (3.0_dp * alpha)
+      s = 0.0_dp
+    else
+      s = s * (max(q_new, 0.0_dp) / q)
+    end if
+    plastic_strain = plastic_strain + d_lambda / sqrt(3.0_dp)
+    plastic_volume = plastic_volume + (p_trial - p) / bulk_modulus
+  end subroutine drucker_prager_return
+
+end module drucker_prager

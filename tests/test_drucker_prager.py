@@ -1,0 +1,94 @@
+"""Single-element tests of the Drucker-Prager point update (Bui et al. 2008 form; see
+fortran/src/materials/drucker_prager.f90), driven along velocity-gradient paths from Python with
+the same routines the solver uses. Material: the column-collapse sand of VALIDATION.md sect. 6
+(E = 5.84 MPa, nu = 0.3, phi = 19.8 deg), with a cohesion where a test needs one."""
+import math
+
+import numpy as np
+import pytest
+
+E, NU = 5.84e6, 0.3
+K, G = E / (3 * (1 - 2 * NU)), E / (2 * (1 + NU))
+
+
+def plane_strain(angle_degrees, cohesion=0.0):
+    t = math.tan(math.radians(angle_degrees))
+    root = math.sqrt(9 + 12 * t * t)
+    return t / root, 3 * cohesion / root
+
+
+def drive(api, gradients, dt, alpha, k, alpha_psi=0.0):
+    gradients = np.asfortranarray(np.stack(gradients, axis=-1))
+    stress, p, strain, volume, status = api.api_drucker_prager_point(G, K, alpha, k, alpha_psi, dt, gradients)
+    assert status == 0
+    return stress.T, p, strain, volume
+
+
+def sqrt_j2(s):
+    s = np.atleast_2d(s)
+    return np.sqrt(0.5 * (s[:, 0] ** 2 + s[:, 1] ** 2 + s[:, 2] ** 2) + s[:, 3] ** 2 + s[:, 4] ** 2 + s[:, 5] ** 2)
+
+
+COMPRESS = np.diag([-1.0, -1.0, -1.0])                                    # isotropic compression
+SHEAR = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])   # isochoric, no spin
+
+
+def test_elastic_inside_the_cone(api):
+    alpha, k = plane_strain(19.8, cohesion=1.0e5)
+    dt, n = 1.0e-6, 400
+    stress, p, strain, _ = drive(api, [COMPRESS] * n + [SHEAR] * 10, dt, alpha, k)
+    eps_v = 3 * dt * n
+    assert p[n - 1] == pytest.approx(K * eps_v, rel=1e-12)
+    assert stress[-1, 3] == pytest.approx(2 * G * 10 * dt, rel=1e-9)   # s_xy = 2 G gamma/2
+    assert np.all(strain == 0.0)
+
+
+@pytest.mark.parametrize("cohesion", [0.0, 2.0e3])
+def test_shear_saturates_on_the_cone_at_constant_pressure(api, cohesion):
+    alpha, k = plane_strain(19.8, cohesion)
+    dt = 1.0e-6
+    stress, p, strain, volume = drive(api, [COMPRESS] * 300 + [SHEAR] * 3000, dt, alpha, k)
+    p0 = K * 3 * dt * 300
+    # psi = 0: the pressure does not change in isochoric shear, and sqrt(J2) stops exactly at
+    # 3 alpha p + k (the cone, f = sqrt(J2) + alpha I1 - k = 0 with I1 = -3 p)
+    np.testing.assert_allclose(p[300:], p0, rtol=1e-12)
+    yielded = strain > 0
+    assert yielded.sum() > 1000
+    np.testing.assert_allclose(sqrt_j2(stress[yielded]), 3 * alpha * p0 + k, rtol=1e-10)
+    assert np.all(np.diff(strain) >= 0)
+    assert np.all(volume == 0.0)
+
+
+def test_dilatancy_raises_pressure_in_confined_shear(api):
+    """With psi > 0 the plastic flow wants volume; held at constant volume the pressure rises by
+    3 K alpha_psi per unit d_lambda, and the state stays on the (growing) cone."""
+    alpha, k = plane_strain(30.0)
+    alpha_psi, _ = plane_strain(10.0)
+    dt = 1.0e-6
+    stress, p, strain, volume = drive(api, [COMPRESS] * 300 + [SHEAR] * 2000, dt, alpha, k, alpha_psi)
+    yielded = strain > 0
+    np.testing.assert_allclose(sqrt_j2(stress[yielded]), 3 * alpha * p[yielded] + k, rtol=1e-10)
+    assert p[-1] > 1.2 * p[299]
+    # the rise is 3 K alpha_psi sum(d_lambda), and the equivalent plastic strain is sum(d_lambda)/sqrt(3)
+    assert p[-1] - p[299] == pytest.approx(3 * K * alpha_psi * math.sqrt(3) * strain[-1], rel=1e-9)
+    # p = K (eps_v - eps_v^p): the plastic volumetric strain (compression positive) went negative
+    np.testing.assert_allclose(p[-1], K * (3 * dt * 300 - volume[-1]), rtol=1e-12)
+    assert volume[-1] < 0
+
+
+def test_tension_cracking_without_cohesion(api):
+    """Cohesionless sand carries no tension: stretched from rest it stays stress free."""
+    alpha, k = plane_strain(19.8)
+    stretch = np.diag([1.0, 0.0, 0.0])
+    stress, p, _, _ = drive(api, [stretch] * 200, 1.0e-6, alpha, k)
+    assert np.all(p == 0.0)
+    assert np.all(stress == 0.0)
+
+
+def test_tension_cracking_with_cohesion_stops_at_the_apex(api):
+    alpha, k = plane_strain(19.8, cohesion=1.0e3)
+    apex = -k / (3 * alpha)
+    stress, p, _, _ = drive(api, [-COMPRESS] * 200, 1.0e-6, alpha, k)   # isotropic extension
+    assert p.min() == pytest.approx(apex, rel=1e-12)
+    assert p[-1] == pytest.approx(apex, rel=1e-12)
+    assert np.all(sqrt_j2(stress) <= 3 * alpha * p + k + 1e-9)
