@@ -28,6 +28,8 @@ __all__ = ["Simulation", "run"]
 
 #: Integer fields (returned as int32); the real fields depend on the case (see Simulation.fields).
 _INTEGER_FIELDS = ("id", "type", "material")
+#: Fields the solver gives on request but does not write to the results (accelerations).
+_ACCELERATIONS = ("ax", "ay", "az")
 
 
 class Simulation:
@@ -106,9 +108,10 @@ class Simulation:
         return tuple(_text(names).split()) + _INTEGER_FIELDS
 
     def field(self, name: str) -> np.ndarray:
-        """Return one field at the current time, in particle-id order."""
+        """Return one field at the current time, in particle-id order; besides :attr:`fields`,
+        the accelerations of the last evaluation (``ax``, ``ay``, ``az``) can be asked for."""
         info = self.info
-        if name not in self.fields:
+        if name not in self.fields and name not in _ACCELERATIONS[:info["dimension"]]:
             raise KeyError(f"no field {name!r} in this {info['dimension']}-D simulation; fields: {self.fields}")
         values, status, message = self._api().api_get_field(
             self._handle, name, info["n_particles"]

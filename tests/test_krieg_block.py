@@ -12,8 +12,13 @@ from test_krieg import A0, A1, A2, CURVE_PRESSURE, CURVE_STRAIN, G, K, P_CUT, lo
 RHO = 2260.0
 
 
-def column_case(tmp_path, speed=0.05, reverse=0.03, t_end=0.04, curve=None):
+def column_case(tmp_path, speed=0.05, reverse=0.03, t_end=0.04, curve=None, yield_table=None):
     strain, pressure = (CURVE_STRAIN, CURVE_PRESSURE) if curve is None else curve
+    if yield_table is None:
+        yield_lines = f"yield_a0 = {A0}\n  yield_a1 = {A1}\n  yield_a2 = {A2}"
+    else:
+        yield_lines = (f"yield_pressure = {', '.join(repr(float(v)) for v in yield_table[0])}\n"
+                       f"  yield_curve = {', '.join(repr(float(v)) for v in yield_table[1])}")
     text = f"""
 &run
   name = 'krieg_column'
@@ -33,9 +38,7 @@ def column_case(tmp_path, speed=0.05, reverse=0.03, t_end=0.04, curve=None):
   reference_density = {RHO}
   bulk_modulus = {K}
   shear_modulus = {G}
-  yield_a0 = {A0}
-  yield_a1 = {A1}
-  yield_a2 = {A2}
+  {yield_lines}
   loading_strain = {', '.join(repr(float(v)) for v in strain)}
   loading_pressure = {', '.join(repr(float(v)) for v in pressure)}
   pressure_cutoff = {P_CUT}
@@ -136,3 +139,18 @@ def test_loading_curve_without_physical_sense_is_refused(tmp_path, curve, messag
     with pytest.raises(CaseError, match=message) as caught:
         Simulation(column_case(tmp_path, curve=curve))
     assert "krieg_column.nml:" in str(caught.value)
+
+
+def test_tabulated_yield_stress_caps_the_deviator(tmp_path):
+    """Paper C's form: a von Mises yield stress tabulated against pressure (here 30 kPa + 0.1 p).
+    In uniaxial strain the elastic von Mises stress 2 G eps_v outgrows it, and from then on the
+    deviator stays on the table."""
+    table = ([0.0, 1.0e6], [30.0e3, 130.0e3])
+    results = run(column_case(tmp_path, reverse=0.0, t_end=0.025, yield_table=table))
+    frame = results.frame(-1)
+    real = frame["type"] == 1
+    inside = real & (frame["x"] > 0.02) & (frame["x"] < 0.08)
+    limit = np.interp(frame["p"][inside], *table)
+    assert frame["volume_strain"][inside].mean() > 0.01
+    np.testing.assert_allclose(frame["von_mises"][inside], limit, rtol=1e-9)
+    assert np.all(frame["plastic_strain"][inside] > 0)

@@ -8,6 +8,8 @@
 !> the wall or presses on it (normal stress compressive). Otherwise the images would hold the
 !> material to the wall in tension, as if welded to its mirror half.
 !> A particle that still crosses a wall is reflected back with its normal velocity reversed.
+!> A symmetry plane (the axis of an axisymmetric case) always has its images: it is not a
+!> contact but the other half of the body.
 module mirror_walls
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
@@ -127,7 +129,8 @@ contains
       if (size(stress, 2) > 0) normal_stress = normal_stress + stress(1, i) * n(1)**2 + stress(2, i) * n(2)**2 + &
         stress(3, i) * n(3)**2 + 2.0_dp * (stress(4, i) * n(1) * n(2) + stress(5, i) * n(2) * n(3) + &
         stress(6, i) * n(3) * n(1))
-      if (dot_product(v(1:dim, i), n(1:dim)) >= 0.0_dp .and. normal_stress >= 0.0_dp) cycle
+      if (.not. walls(w_index)%symmetry .and. dot_product(v(1:dim, i), n(1:dim)) >= 0.0_dp .and. &
+        normal_stress >= 0.0_dp) cycle
       do k = pairs%start(i) - 1, pairs%start(i + 1) - 1
         if (k == pairs%start(i) - 1) then
           j = i

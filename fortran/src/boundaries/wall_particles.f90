@@ -7,11 +7,15 @@
 !> to pressure and deviatoric stress), with the Shepard weights W_wf:
 !>   p_w = (sum_f p_f W_wf + (g - a_w) . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf
 !>   s_w = sum_f s_f W_wf / sum_f W_wf,   rho_w, c_w likewise.
-!> The hydrostatic term keeps a column under gravity at rest against the wall.
+!> The hydrostatic term keeps a column under gravity at rest against the wall. The deviator is
+!> then mirrored across the wall plane, s_w <- M s_w M with M = I - 2 n n^T: the shear stress on
+!> the wall plane changes sign, so the pair sums see zero shear traction there (free slip, as the
+!> mirror walls do), while the normal stresses along the wall are continued and complete the
+!> kernel support of their gradients (a vertical wall still helps carry a column's weight).
 !>
-!> Each pair of a material particle i with a wall particle j acts only along the wall's normal
-!> n_j: relative velocities enter the velocity gradient, continuity and viscosity through their
-!> normal part, and the pair force is projected on n_j. So a wall without friction is free-slip.
+!> Each pair of a material particle i with a wall particle j sees the wall move only along its
+!> normal n_j: relative velocities enter the velocity gradient, continuity and viscosity through
+!> their normal part. So a wall without friction is free-slip.
 !> Friction is Coulomb's law applied per particle when the time step is known (`apply_wall_friction`):
 !> the tangential velocity relative to the wall after the kick is removed (stick) when that needs
 !> no more than mu N per unit mass, else reduced by mu N (slip), N being the normal force per unit
@@ -20,7 +24,7 @@ module wall_particles
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
-  use particles, only: particles_t, type_virtual, type_real
+  use particles, only: particles_t, type_virtual, type_real, true_density
   implicit none
   private
   public :: update_wall_state, apply_wall_friction, add_contact, finish_contacts
@@ -54,16 +58,18 @@ contains
         if (p%ptype(f) == type_virtual) cycle
         weight = pairs%w(k)
         total = total + weight
-        rho_sum = rho_sum + p%rho(f) * weight
+        rho_sum = rho_sum + true_density(p, f) * weight
         p_sum = p_sum + p%p(f) * weight
         c_sum = c_sum + p%c(f) * weight
         ! walls move at constant velocity: a_w = 0
-        hydrostatic = hydrostatic + p%rho(f) * weight * &
+        hydrostatic = hydrostatic + true_density(p, f) * weight * &
           dot_product(gravity(1:dim), p%x(1:dim, w) - p%x(1:dim, f))
         if (p%strength) s_sum = s_sum + p%stress(:, f) * weight
       end do
       if (total > 0.0_dp) then
         p%rho(w) = rho_sum / total
+        ! a ring of the wall: eta = 2 pi r rho at its own radius
+        if (p%axisymmetric) p%rho(w) = 2.0_dp * acos(-1.0_dp) * p%x(1, w) * p%rho(w)
         p%p(w) = (p_sum + hydrostatic) / total
         p%c(w) = c_sum / total
         if (p%strength) p%stress(:, w) = s_sum / total
@@ -82,6 +88,25 @@ contains
     end do
     !$omp end parallel do
   end subroutine update_wall_state
+
+  !> M s M, M = I - 2 n n^T, for a symmetric tensor (xx, yy, zz, xy, yz, zx).
+  pure function mirrored(s, normal, dim) result(t)
+    real(dp), intent(in) :: s(6), normal(:)
+    integer, intent(in) :: dim
+    real(dp) :: t(6), n(3), m(3, 3), a(3, 3)
+    integer :: k
+
+    n = 0.0_dp
+    n(1:dim) = normal(1:dim)
+    m = 0.0_dp
+    do k = 1, 3
+      m(k, k) = 1.0_dp
+    end do
+    m = m - 2.0_dp * spread(n, 2, 3) * spread(n, 1, 3)
+    a = reshape([s(1), s(4), s(6), s(4), s(2), s(5), s(6), s(5), s(3)], [3, 3])
+    a = matmul(m, matmul(a, m))
+    t = [a(1, 1), a(2, 2), a(3, 3), a(1, 2), a(2, 3), a(3, 1)]
+  end function mirrored
 
   !> Add the normal pair force per unit mass `push` of wall particle j on particle i to i's
   !> contact sums: the net normal force, and the normal, friction and wall velocity weighted by

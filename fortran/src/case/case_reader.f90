@@ -83,6 +83,12 @@ contains
     call open_group(path, groups, 'sph', 1, context)
     call read_sph(context, table, case, error)
     if (allocated(error)) return
+    if (case%run%axisymmetric .and. case%sph%density /= density_continuity) then
+      call fatal_error(error, status_case_error, where(path, context%group%line) // &
+        "&sph: geometry = 'axisymmetric' needs density = 'continuity' (a kernel sum near the axis " // &
+        "would count the mirrored rings as mass)")
+      return
+    end if
 
     allocate (case%materials(n_material))
     do m = 1, n_material
@@ -106,6 +112,16 @@ contains
       call read_wall(context, table, case, case%walls(m), error)
       if (allocated(error)) return
     end do
+    if (case%run%axisymmetric) then
+      ! The axis r = 0 is a symmetry plane: every particle near it sees the mirrored rings
+      ! (ghost reflection across the axis; v_r and sigma_rz change sign, the rest is even).
+      block
+        type(wall_settings_t) :: axis
+        axis%normal = [1.0_dp, 0.0_dp, 0.0_dp]
+        axis%symmetry = .true.
+        case%walls = [case%walls, axis]
+      end block
+    end if
 
     allocate (case%generators(n_particles))
     do m = 1, n_particles
@@ -128,6 +144,13 @@ contains
     if (allocated(error)) return
     call get_string(context, table, 'geometry', case%run%geometry, case, error)
     if (allocated(error)) return
+    case%run%axisymmetric = case%run%geometry == 'axisymmetric'
+    if (case%run%axisymmetric .and. case%run%dimension /= 2) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'geometry')) // &
+        "&run: geometry = 'axisymmetric' needs dimension = 2 (coordinates r, z); dimension is " // &
+        to_text(case%run%dimension))
+      return
+    end if
     call get_real(context, table, 't_end', case%run%t_end, case, error)
     if (allocated(error)) return
     call get_integer(context, table, 'n_steps', case%run%n_steps, case, error)
@@ -145,6 +168,10 @@ contains
     call get_vector(context, table, 'gravity', case%run%dimension, case%run%gravity, case, error)
     if (allocated(error)) return
     call get_logical(context, table, 'allow_unstable', case%run%allow_unstable, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'damping', case%run%damping, case, error)
+    if (allocated(error)) return
+    call get_real(context, table, 'damping_time', case%run%damping_time, case, error)
     if (allocated(error)) return
     if (has_entry(context, 'domain_min') .or. has_entry(context, 'domain_max')) then
       call check_parameters_for(context, 'a domain', [character(len=12) :: 'domain_min', 'domain_max'], &
@@ -631,6 +658,31 @@ contains
     if (allocated(error)) return
     call get_logical(context, table, 'wall', generator%wall, case, error)
     if (allocated(error)) return
+    if (case%run%axisymmetric) then
+      call get_string(context, table, 'ring_mass', shape, case, error)
+      if (allocated(error)) return
+      generator%equal_mass = shape == 'equal'
+      if (generator%shape == shape_rectangle .and. generator%x_min(1) < 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'x_min')) // &
+          '&particles: axisymmetric: x is the radius and must be >= 0; x_min(1) = ' // to_text(generator%x_min(1)))
+        return
+      end if
+      if (generator%shape == shape_disc .and. generator%centre(1) - generator%radius < 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'centre')) // &
+          '&particles: axisymmetric: the disc crosses the axis (centre(1) - radius < 0)')
+        return
+      end if
+      if (generator%shape /= shape_rectangle .and. generator%shape /= shape_disc .and. &
+          generator%shape /= shape_file) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'shape')) // &
+          "&particles: axisymmetric cases take the shapes 'rectangle', 'disc' and 'file'")
+        return
+      end if
+    else
+      call check_parameters_for(context, 'a cartesian case', [character(len=12) ::], &
+        [character(len=12) :: 'ring_mass'], error)
+      if (allocated(error)) return
+    end if
     if (generator%wall) then
       if (generator%fixed) then
         call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'fixed')) // &

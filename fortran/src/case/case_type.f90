@@ -31,6 +31,9 @@ module case_type
     real(dp) :: progress_interval = 5.0_dp
     logical :: allow_unstable = .false.
     real(dp) :: gravity(3) = 0.0_dp
+    logical :: axisymmetric = .false.   !< (r, z) rings; x(1) = r >= 0
+    real(dp) :: damping = 0.0_dp        !< 1/s, until damping_time (0 = always)
+    real(dp) :: damping_time = 0.0_dp
     logical :: has_domain = .false.
     real(dp) :: domain_min(3) = 0.0_dp, domain_max(3) = 0.0_dp
   end type run_settings_t
@@ -73,6 +76,7 @@ module case_type
   type :: wall_settings_t
     real(dp) :: point(3) = 0.0_dp
     real(dp) :: normal(3) = 0.0_dp    !< unit normal into the material
+    logical :: symmetry = .false.     !< a symmetry plane (the axis): images always present
   end type wall_settings_t
 
   type :: generator_settings_t
@@ -91,6 +95,7 @@ module case_type
     real(dp) :: h = 0.0_dp
     logical :: fixed = .false.
     logical :: wall = .false.
+    logical :: equal_mass = .false.       !< axisymmetric: equal ring masses (else a lattice)
     real(dp) :: wall_normal(3) = 0.0_dp   !< unit normal into the material
     real(dp) :: friction = 0.0_dp
     real(dp) :: open_time = 0.0_dp        !< 0 = never opens

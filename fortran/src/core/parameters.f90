@@ -76,8 +76,9 @@ contains
       entry('run', 'name', kind_string, '-', 'case', 'name of the case, stored in the results'), &
       entry('run', 'dimension', kind_integer, '-', '', 'number of space dimensions', &
             ge=1.0_dp, le=3.0_dp, required=.true.), &
-      entry('run', 'geometry', kind_string, '-', 'cartesian', 'coordinate system', &
-            choices='cartesian'), &
+      entry('run', 'geometry', kind_string, '-', 'cartesian', &
+            'coordinate system; axisymmetric: 2D (r, z) with x = r >= 0, each particle a ring (continuity density)', &
+            choices='cartesian|axisymmetric'), &
       entry('run', 't_end', kind_real, 's', '0', 'end time; 0 = limited by n_steps only', ge=0.0_dp), &
       entry('run', 'n_steps', kind_integer, '-', '0', 'number of time steps; 0 = limited by t_end only', &
             ge=0.0_dp), &
@@ -96,6 +97,11 @@ contains
             'lower corner of the domain; particles leaving it are removed and counted (with domain_max)'), &
       entry('run', 'domain_max', kind_real_vector, 'm', '', &
             'upper corner of the domain (with domain_min); no domain = nothing is removed'), &
+      entry('run', 'damping', kind_real, '1/s', '0', &
+            'velocity damping c (a -= c v) to settle a body under load (dynamic relaxation); 0 = off', &
+            ge=0.0_dp), &
+      entry('run', 'damping_time', kind_real, 's', '0', &
+            'damping acts until this time (e.g. while an outlet is closed); 0 = the whole run', ge=0.0_dp), &
       entry('run', 'allow_unstable', kind_logical, '-', '.false.', &
             'run a fixed dt above the stable (CFL) limit instead of refusing it, for stability studies'), &
       entry('run', 'progress_interval', kind_real, 's (wall)', '5', &
@@ -211,6 +217,11 @@ contains
       entry('particles', 'h', kind_real, 'm', '0', 'smoothing length; 0 = h_factor * spacing', ge=0.0_dp), &
       entry('particles', 'fixed', kind_logical, '-', '.false.', &
             'particles held in place (a clamp): velocity zero, stress still evolves'), &
+      entry('particles', 'ring_mass', kind_string, '-', 'lattice', &
+            'axisymmetric: a uniform lattice with ring mass ~ r (exact for uniform stress, also at the ' // &
+            'axis), or equal ring masses, the thesis''s layout (spacing ~ r^(-1/2), `spacing` that of ' // &
+            'the outermost column; uniform stress leaves errors of order the kernel sum there)', &
+            choices='equal|lattice'), &
       entry('particles', 'wall', kind_logical, '-', '.false.', &
             'virtual wall particles: move at the given velocity; stress and density extrapolated from the ' // &
             'material beside them (Adami et al. 2012); give several layers to fill the kernel support'), &

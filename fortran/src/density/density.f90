@@ -47,10 +47,10 @@ contains
     type(wall_settings_t), intent(in) :: walls(:)
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim
-    real(dp) :: sum_i, dv(3), n(3)
+    real(dp) :: sum_i, dv(3), n(3), weight
 
     dim = p%dim
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim) private(i, j, k, sum_i, dv, n) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim) private(i, j, k, sum_i, dv, n, weight) &
     !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = 0.0_dp
@@ -69,16 +69,38 @@ contains
             dv(1:dim) = dot_product(dv(1:dim), n(1:dim)) * n(1:dim)
           end if
         end if
-        sum_i = sum_i + p%mass(j) * pairs%gradient_factor(k) * dot_product(dv(1:dim), p%x(1:dim, i) - p%x(1:dim, j))
+        sum_i = sum_i + pair_weight(j) * pairs%gradient_factor(k) * &
+          dot_product(dv(1:dim), p%x(1:dim, i) - p%x(1:dim, j))
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
-        sum_i = sum_i + p%mass(j) * dot_product(p%v(1:dim, i) - mirror_vector(walls(wall_pairs%wall(k)), &
-          p%v(1:dim, j), dim), wall_pairs%dwdx(1:dim, k))
+        dv(1:dim) = p%v(1:dim, i) - mirror_vector(walls(wall_pairs%wall(k)), p%v(1:dim, j), dim)
+        if (p%has_walls) then
+          if (p%ptype(j) == type_virtual) then
+            n(1:dim) = mirror_vector(walls(wall_pairs%wall(k)), p%wall_normal(1:dim, j), dim)
+            dv(1:dim) = dot_product(dv(1:dim), n(1:dim)) * n(1:dim)
+          end if
+        end if
+        sum_i = sum_i + pair_weight(j) * dot_product(dv(1:dim), wall_pairs%dwdx(1:dim, k))
       end do
+      if (p%axisymmetric) sum_i = sum_i * p%rho(i)
       p%drho(i) = sum_i
     end do
     !$omp end parallel do
+
+  contains
+
+    !> m_j, or for rings the cell area m_j / eta_j: then d eta_i/dt = eta_i sum_j A_j (v_i - v_j) .
+    !> grad W, a divergence that is the same for every ring of a uniform lattice (also at the
+    !> axis, where eta = 2 pi r rho has a kink that the m_j-weighted sum would feel).
+    pure real(dp) function pair_weight(j)
+      integer, intent(in) :: j
+      if (p%axisymmetric) then
+        pair_weight = p%mass(j) / p%rho(j)
+      else
+        pair_weight = p%mass(j)
+      end if
+    end function pair_weight
   end subroutine continuity_rate
 
 end module density

@@ -15,7 +15,7 @@ module forces
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
-  use particles, only: particles_t, type_virtual
+  use particles, only: particles_t, type_virtual, true_density
   use wall_particles, only: add_contact, finish_contacts
   use case_type, only: sph_settings_t, wall_settings_t
   use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor
@@ -86,7 +86,11 @@ contains
       end if
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
-        bracket = a(:, i) + a(:, j)
+        if (p%axisymmetric) then
+          bracket = a(:, i) * (p%rho(i) / p%rho(j)) + a(:, j) * (p%rho(j) / p%rho(i))
+        else
+          bracket = a(:, i) + a(:, j)
+        end if
         if (use_artificial) then
           f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
           bracket = bracket + f_n * (p%artificial(:, i) + p%artificial(:, j))
@@ -94,13 +98,16 @@ contains
         grad(1:dim) = pairs%gradient_factor(k) * (p%x(1:dim, i) - p%x(1:dim, j))
         if (p%has_walls) then
           if (p%ptype(j) == type_virtual) then
-            ! a wall pair acts along the wall normal only (free slip); friction comes later
+            ! the wall moves relative to i only along its normal (free slip; friction comes
+            ! later), and its stress is the mirror image of the material's (wall_particles)
+            n_j = 0.0_dp
             n_j(1:dim) = p%wall_normal(1:dim, j)
             v_j(1:dim) = p%v(1:dim, i) + dot_product(p%v(1:dim, j) - p%v(1:dim, i), n_j(1:dim)) * n_j(1:dim)
             acc_pair = 0.0_dp
+            call drop_shear(bracket, n_j)
             call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de)
             push = dot_product(acc_pair(1:dim), n_j(1:dim))
-            wall_acc(1:dim) = wall_acc(1:dim) + push * n_j(1:dim)
+            wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
             call add_contact(push, n_j, p%wall_friction(j), p%v(:, j), dim, contact)
             cycle
           end if
@@ -112,11 +119,32 @@ contains
         associate (wall => walls(wall_pairs%wall(k)))
           v_j(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim)
           a_j = mirror_tensor(wall, a(:, j))
-          bracket = a(:, i) + a_j
+          if (p%axisymmetric) then
+            bracket = a(:, i) * (p%rho(i) / p%rho(j)) + a_j * (p%rho(j) / p%rho(i))
+          else
+            bracket = a(:, i) + a_j
+          end if
           if (use_artificial) then
             r_j = mirror_tensor(wall, p%artificial(:, j))
             f_n = (wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
             bracket = bracket + f_n * (p%artificial(:, i) + r_j)
+          end if
+          if (p%has_walls) then
+            if (p%ptype(j) == type_virtual) then
+              ! the mirror image of a wall particle is a wall particle (a floor across the axis)
+              n_j = 0.0_dp
+              n_j(1:dim) = mirror_vector(wall, p%wall_normal(1:dim, j), dim)
+              v_j(1:dim) = p%v(1:dim, i) + dot_product(v_j(1:dim) - p%v(1:dim, i), n_j(1:dim)) * n_j(1:dim)
+              acc_pair = 0.0_dp
+              call drop_shear(bracket, n_j)
+              call add_pair(i, j, v_j(1:dim), bracket, wall_pairs%dwdx(1:dim, k), p, sph, dim, acc_pair, de, &
+                image_of_x=x_image(wall, p%x(1:dim, j), dim))
+              push = dot_product(acc_pair(1:dim), n_j(1:dim))
+              wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
+              call add_contact(push, n_j, p%wall_friction(j), mirror_vector(wall, p%v(1:dim, j), dim), dim, &
+                contact)
+              cycle
+            end if
           end if
           call add_pair(i, j, v_j(1:dim), bracket, wall_pairs%dwdx(1:dim, k), p, sph, dim, acc, de, &
             image_of_x=x_image(wall, p%x(1:dim, j), dim))
@@ -124,12 +152,92 @@ contains
       end do
       ! A wall only pushes: if on balance its pairs would pull the particle, it lets go.
       if (contact(1) > 0.0_dp) acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
+      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact)
       p%a(1:dim, i) = acc(1:dim) + gravity(1:dim)
       p%de(i) = de
       if (p%has_walls) call finish_contacts(i, dim, contact, p)
     end do
     !$omp end parallel do
+
   end subroutine momentum_and_energy
+
+  !> What a wall pair's force contributes. A frictionless wall keeps the whole pair force of the
+  !> shear-free bracket: its tangential part is no traction but the along-wall gradient of the
+  !> normal stresses (without it the column next to a wall carries 20% less of its weight; see
+  !> tests/test_axisymmetric.py). On a wall with friction the tangential interaction is Coulomb's
+  !> law alone (apply_wall_friction), so only the normal part is kept: the tangential pair forces
+  !> of a block sliding over the wall lattice would resist sliding beyond mu N (measured: 16% too
+  !> little acceleration at mu = 0.5; tests/test_walls.py).
+  pure function wall_part(force, push, n, friction, dim) result(kept)
+    real(dp), intent(in) :: force(3), push, n(3), friction
+    integer, intent(in) :: dim
+    real(dp) :: kept(3)
+
+    kept = 0.0_dp
+    if (friction > 0.0_dp) then
+      kept(1:dim) = push * n(1:dim)
+    else
+      kept(1:dim) = force(1:dim)
+    end if
+  end function wall_part
+
+  !> Free slip on a wall plane of normal n: remove the shear part of the pair bracket on that
+  !> plane, B <- B - (tau n^T + n tau^T) with tau = B n - (n.B.n) n, so the wall carries no shear
+  !> traction; the normal stresses along the wall still complete the kernel support.
+  pure subroutine drop_shear(bracket, normal)
+    real(dp), intent(inout) :: bracket(6)
+    real(dp), intent(in) :: normal(3)
+    real(dp) :: b(3, 3), n(3), tau(3)
+    integer :: a, c
+
+    n = normal
+    b = reshape([bracket(1), bracket(4), bracket(6), bracket(4), bracket(2), bracket(5), bracket(6), &
+      bracket(5), bracket(3)], [3, 3])
+    tau = matmul(b, n)
+    tau = tau - dot_product(n, tau) * n
+    do c = 1, 3
+      do a = 1, 3
+        b(a, c) = b(a, c) - tau(a) * n(c) - n(a) * tau(c)
+      end do
+    end do
+    bracket = [b(1, 1), b(2, 2), b(3, 3), b(1, 2), b(2, 3), b(3, 1)]
+  end subroutine drop_shear
+
+  !> Axisymmetric rings (r, z): rho holds eta = 2 pi r rho, and the pair bracket is
+  !> (sigma_i + sigma_j) / (eta_i eta_j), so that m_j times it is A_j (sigma_i + sigma_j) / eta_i
+  !> with the cell area A_j = m_j / eta_j: the planar sum is (1/eta) div sigma and vanishes for a
+  !> uniform stress on a uniform lattice also next to the axis (the sigma/eta^2 form of the
+  !> cartesian code would leave an error of order (h/r)^3 there). The ring's acceleration is
+  !> (1/rho) div sigma = 2 pi r (planar sum), and
+  !> div sigma in cylindrical coordinates adds (sigma_rr - sigma_thth)/r to the radial and
+  !> sigma_rz / r to the axial component (Petschek & Libersky 1993 write the same equations with
+  !> the hoop stress); the energy rate
+  !> adds the hoop work sigma_thth u_r / (rho r). The pressure cancels in the radial hoop term.
+  !> Stress storage (xx, yy, zz, ...) is (rr, zz, thth, ...).
+  pure subroutine add_hoop_terms(i, p, acc, de, contact)
+    integer, intent(in) :: i
+    type(particles_t), intent(in) :: p
+    real(dp), intent(inout) :: acc(3), de, contact(9)
+    real(dp), parameter :: two_pi = 2.0_dp * acos(-1.0_dp)
+    real(dp) :: r, scale, s_rr, s_thth, s_rz
+
+    r = p%x(1, i)
+    scale = two_pi * r
+    acc(1:2) = scale * acc(1:2)
+    de = scale * de
+    contact(1) = scale * contact(1)
+    s_rr = 0.0_dp
+    s_thth = 0.0_dp
+    s_rz = 0.0_dp
+    if (p%strength) then
+      s_rr = p%stress(1, i)
+      s_thth = p%stress(3, i)
+      s_rz = p%stress(4, i)
+    end if
+    acc(1) = acc(1) + two_pi * (s_rr - s_thth) / p%rho(i)
+    acc(2) = acc(2) + two_pi * s_rz / p%rho(i)
+    de = de + two_pi * (s_thth - p%p(i)) * p%v(1, i) / p%rho(i)
+  end subroutine add_hoop_terms
 
   pure function x_image(wall, x, dim) result(image)
     type(wall_settings_t), intent(in) :: wall
@@ -161,7 +269,13 @@ contains
     if (vr < 0.0_dp) then
       h_ij = 0.5_dp * (p%h(i) + p%h(j))
       mu = h_ij * vr / (dot_product(x_ij(1:dim), x_ij(1:dim)) + sph%eta**2 * h_ij * h_ij)
-      pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
+      if (p%axisymmetric) then
+        ! rho holds eta = 2 pi r rho: scale as the stress bracket, rho_ij / (eta_i eta_j)
+        pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) * &
+          0.5_dp * (true_density(p, i) + true_density(p, j)) / (p%rho(i) * p%rho(j))
+      else
+        pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
+      end if
       bracket(1:3) = bracket(1:3) - pi_ij
     end if
     ! force^a = bracket^ab grad^b, with bracket symmetric (xx, yy, zz, xy, yz, zx)
@@ -192,14 +306,14 @@ contains
     logical, intent(in) :: corrected
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, a, b
-    real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), gw(3), weight, inverse(3, 3)
+    real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), gw(3), weight, inverse(3, 3), n(3)
     logical :: invertible
 
     dim = p%dim
     dv = 0.0_dp
     dx = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim, corrected) &
-    !$omp private(i, j, k, a, b, grad, moment, dv, dx, gw, weight, inverse, invertible) schedule(static)
+    !$omp private(i, j, k, a, b, grad, moment, dv, dx, gw, weight, inverse, invertible, n) schedule(static)
     do i = 1, p%n
       grad = 0.0_dp
       moment = 0.0_dp
@@ -239,6 +353,13 @@ contains
           weight = p%mass(j) / p%rho(j)
           dv(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim) - p%v(1:dim, i)
           dx(1:dim) = x_image(wall, p%x(1:dim, j), dim) - p%x(1:dim, i)
+          if (p%has_walls) then
+            if (p%ptype(j) == type_virtual) then
+              n = 0.0_dp
+              n(1:dim) = mirror_vector(wall, p%wall_normal(1:dim, j), dim)
+              dv(1:dim) = dot_product(dv(1:dim), n(1:dim)) * n(1:dim)
+            end if
+          end if
         end associate
         do b = 1, dim
           do a = 1, dim
@@ -251,6 +372,8 @@ contains
         call invert(moment, dim, inverse, invertible)
         if (invertible) grad(1:dim, 1:dim) = matmul(grad(1:dim, 1:dim), inverse(1:dim, 1:dim))
       end if
+      ! a ring: the hoop strain rate u_r / r (thesis Eq. 19), with no rotation about the axis
+      if (p%axisymmetric) grad(3, 3) = p%v(1, i) / p%x(1, i)
       p%grad_v(:, :, i) = grad
     end do
     !$omp end parallel do

@@ -7,7 +7,7 @@ module material_models
   use parallel_config, only: parallel_light, parallel_pairs
   use case_type, only: material_settings_t, model_ideal_gas, model_elastic, model_von_mises, &
     model_drucker_prager, model_krieg
-  use particles, only: particles_t
+  use particles, only: particles_t, true_density
   use ideal_gas, only: ideal_gas_state
   use elastic_solid, only: elastic_pressure, elastic_sound_speed
   use von_mises, only: von_mises_return
@@ -46,18 +46,20 @@ contains
     type(material_settings_t), intent(in) :: materials(:)
     type(particles_t), intent(inout) :: p
     integer :: i, m
+    real(dp) :: rho
 
-    !$omp parallel do default(none) shared(materials, p) private(i, m) schedule(static) if(p%n >= parallel_light)
+    !$omp parallel do default(none) shared(materials, p) private(i, m, rho) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       m = p%material(i)
+      rho = true_density(p, i)
       select case (materials(m)%model)
       case (model_ideal_gas)
-        call ideal_gas_state(materials(m)%gamma, p%rho(i), p%e(i), p%p(i), p%c(i))
+        call ideal_gas_state(materials(m)%gamma, rho, p%e(i), p%p(i), p%c(i))
       case (model_elastic, model_von_mises)
-        p%p(i) = elastic_pressure(materials(m)%bulk_modulus, materials(m)%reference_density, p%rho(i))
-        p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, p%rho(i))
+        p%p(i) = elastic_pressure(materials(m)%bulk_modulus, materials(m)%reference_density, rho)
+        p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, rho)
       case (model_drucker_prager, model_krieg)
-        p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, p%rho(i))
+        p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, rho)
       end select
     end do
     !$omp end parallel do

@@ -19,11 +19,13 @@ module particle_setup
   public :: create_particles
 
   real(dp), parameter :: max_particles = 2.0e8_dp
+  real(dp), parameter :: two_pi = 2.0_dp * acos(-1.0_dp)
 
   !> Positions (and velocities, for file input) produced by one generator.
   type :: generated_t
     real(dp), allocatable :: x(:, :)
     real(dp), allocatable :: v(:, :)   !< allocated only when the generator gives velocities
+    real(dp), allocatable :: area(:)   !< axisymmetric: (r, z) area of each ring's cell
   end type generated_t
 
 contains
@@ -40,7 +42,7 @@ contains
     allocate (made(size(case%generators)))
     total = 0
     do g = 1, size(case%generators)
-      call generate(case%generators(g), dim, made(g), error)
+      call generate(case%generators(g), dim, case%run%axisymmetric, made(g), error)
       if (allocated(error)) then
         error%message = case%path // ': &particles group ' // to_text(g) // ': ' // error%message
         return
@@ -59,6 +61,7 @@ contains
       case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), &
       n_history_of(case%materials), walls=any(case%generators%wall), &
       volumetric=any(has_volume_strain(case%materials%model)))
+    p%axisymmetric = case%run%axisymmetric
     next = 0
     do g = 1, size(case%generators)
       associate (gen => case%generators(g))
@@ -68,6 +71,14 @@ contains
         do k = 1, size(made(g)%x, 2)
           next = next + 1
           p%x(1:dim, next) = made(g)%x(1:dim, k)
+          p%spacing(next) = gen%spacing
+          if (case%run%axisymmetric) then
+            ! a ring: mass = rho 2 pi r A for its cell of area A; h from the local spacing
+            p%spacing(next) = sqrt(made(g)%area(k))
+            mass = gen%density * two_pi * p%x(1, next) * made(g)%area(k)
+            h = gen%h
+            if (h <= 0.0_dp) h = case%sph%h_factor * p%spacing(next)
+          end if
           if (allocated(made(g)%v)) then
             p%v(1:dim, next) = made(g)%v(1:dim, k)
           else
@@ -75,12 +86,12 @@ contains
           end if
           p%mass(next) = mass
           p%rho(next) = gen%density
+          if (case%run%axisymmetric) p%rho(next) = two_pi * p%x(1, next) * gen%density
           p%e(next) = gen%energy
           p%h(next) = h
           p%id(next) = next
           p%ptype(next) = merge(type_fixed, type_real, gen%fixed)
           p%material(next) = gen%material_index
-          p%spacing(next) = gen%spacing
           if (gen%fixed) p%v(1:dim, next) = 0.0_dp
           associate (mat => case%materials(gen%material_index))
             ! eps_v = ln(rho/rho0) of the initial state; Krieg starts on its loading curve
@@ -101,13 +112,18 @@ contains
     end do
   end subroutine create_particles
 
-  subroutine generate(gen, dim, made, error)
+  subroutine generate(gen, dim, axisymmetric, made, error)
     type(generator_settings_t), intent(in) :: gen
     integer, intent(in) :: dim
+    logical, intent(in) :: axisymmetric
     type(generated_t), intent(out) :: made
     type(error_t), allocatable, intent(out) :: error
     real(dp) :: lower(3), upper(3)
 
+    if (axisymmetric .and. gen%shape == shape_rectangle .and. gen%equal_mass) then
+      call equal_mass_columns(gen%x_min, gen%x_max, gen%spacing, made%x, made%area, error)
+      return
+    end if
     select case (gen%shape)
     case (shape_line, shape_rectangle, shape_box)
       call lattice(gen%x_min, gen%x_max, gen%spacing, gen%offset, dim, made%x, error)
@@ -124,7 +140,90 @@ contains
     case (shape_file)
       call read_particle_file(gen%file, dim, made, error)
     end select
+    if (allocated(error)) return
+    if (axisymmetric) then
+      if (any(made%x(1, :) < 0.0_dp)) then
+        call fatal_error(error, status_case_error, 'axisymmetric: a particle lies at r = x < 0 (r = ' // &
+          to_text(minval(made%x(1, :))) // ')')
+        return
+      end if
+      allocate (made%area(size(made%x, 2)))
+      made%area = gen%spacing**2
+    end if
   end subroutine generate
+
+  !> Rings of (nearly) equal mass filling [r_lo, r_hi] x [z_lo, z_hi] (thesis Paper A: equal
+  !> masses, h equal to the local spacing). A ring's mass is rho 2 pi r s^2 for a square cell of
+  !> side s, so equal masses need s(r) = s_out sqrt(r_out / r), with s_out = `spacing` in the
+  !> outermost column at r_out = r_hi - s_out / 2. Columns are laid from the outside in: each
+  !> column's centre c solves c + s(c)/2 = b, its outer boundary b (Newton), and spans [2c - b, b];
+  !> the innermost column takes what is left down to r_lo (at the axis s(r) would grow without
+  !> bound). Each column holds nint(height / s(c)) rings; the cell areas are exact, so the total
+  !> mass is that of the region.
+  subroutine equal_mass_columns(lower, upper, spacing, x, area, error)
+    real(dp), intent(in) :: lower(3), upper(3), spacing
+    real(dp), allocatable, intent(out) :: x(:, :), area(:)
+    type(error_t), allocatable, intent(out) :: error
+    real(dp), allocatable :: centres(:), widths(:)
+    real(dp) :: r_out, b, c, width, height, dz, f, slope
+    integer :: n_columns, column, n_z, k, next, iteration, total
+    logical :: last
+
+    height = upper(2) - lower(2)
+    r_out = upper(1) - 0.5_dp * spacing
+    allocate (centres(0), widths(0))
+    b = upper(1)
+    do
+      ! c + s(c)/2 = b, s(c) = spacing sqrt(r_out / c); f has its minimum at c_min
+      last = .false.
+      c = b - 0.5_dp * s_of(b)
+      do iteration = 1, 50
+        if (c <= 0.0_dp) exit
+        f = c + 0.5_dp * s_of(c) - b
+        slope = 1.0_dp - 0.25_dp * s_of(c) / c
+        if (slope <= 0.05_dp) exit
+        c = c - f / slope
+        if (abs(f) < 1.0e-12_dp * b) exit
+      end do
+      width = 2.0_dp * (b - c)
+      if (c <= lower(1) .or. slope <= 0.05_dp .or. b - width < lower(1) + 0.5_dp * width) then
+        last = .true.
+        width = b - lower(1)
+        c = 0.5_dp * (b + lower(1))
+      end if
+      centres = [centres, c]
+      widths = [widths, width]
+      if (size(centres) > 100000) then
+        call fatal_error(error, status_case_error, 'equal-mass rings: more than 100000 columns; check spacing')
+        return
+      end if
+      b = b - width
+      if (last .or. b <= lower(1)) exit
+    end do
+    n_columns = size(centres)
+    total = 0
+    do column = 1, n_columns
+      total = total + max(1, nint(height / s_of(centres(column))))
+    end do
+    allocate (x(2, total), area(total))
+    next = 0
+    do column = n_columns, 1, -1
+      n_z = max(1, nint(height / s_of(centres(column))))
+      dz = height / real(n_z, dp)
+      do k = 1, n_z
+        next = next + 1
+        x(:, next) = [centres(column), lower(2) + (real(k, dp) - 0.5_dp) * dz]
+        area(next) = widths(column) * dz
+      end do
+    end do
+
+  contains
+
+    pure real(dp) function s_of(r)
+      real(dp), intent(in) :: r
+      s_of = spacing * sqrt(r_out / max(r, 1.0e-12_dp * r_out))
+    end function s_of
+  end subroutine equal_mass_columns
 
   subroutine lattice(lower, upper, spacing, offset, dim, x, error)
     real(dp), intent(in) :: lower(3), upper(3), spacing, offset

@@ -7,7 +7,7 @@ module simulation
   use strings, only: to_text
   use case_type, only: case_t, density_summation, density_continuity
   use case_reader, only: read_case
-  use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual
+  use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual, true_density
   use wall_particles, only: update_wall_state, apply_wall_friction
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
@@ -200,6 +200,8 @@ contains
 
     t0 = clock()
     continuity = sim%case%sph%density == density_continuity
+    if (sim%case%run%damping > 0.0_dp .and. (sim%case%run%damping_time <= 0.0_dp .or. &
+        sim%time < sim%case%run%damping_time)) call damp(sim%p, sim%case%run%damping)
     call apply_wall_friction(sim%p, 0.5_dp * (sim%dt_previous + dt))
     call kick(sim%p, sim%dt_previous, dt, continuity)
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .true.)
@@ -224,6 +226,18 @@ contains
       call write_frame(sim, error)
     end if
   end subroutine take_step
+
+  !> Dynamic relaxation: a -= c v for the material particles (walls follow their prescription).
+  subroutine damp(p, c)
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: c
+    integer :: i
+
+    do i = 1, p%n
+      if (p%ptype(i) == type_virtual) cycle
+      p%a(:, i) = p%a(:, i) - c * p%v(:, i)
+    end do
+  end subroutine damp
 
   !> Remove the wall particles of openings whose time has come, and material particles that
   !> have left the domain (counted: their number and mass are part of the results).
@@ -438,7 +452,7 @@ contains
     character(len=*), intent(in) :: name
     real(dp), intent(out) :: values(:)
     type(error_t), allocatable, intent(out) :: error
-    integer :: component
+    integer :: component, i
     integer, allocatable :: order(:)
 
     if (size(values) /= sim%p%n) then
@@ -448,11 +462,11 @@ contains
     end if
     component = 0
     select case (name)
-    case ('x', 'vx')
+    case ('x', 'vx', 'ax')
       component = 1
-    case ('y', 'vy')
+    case ('y', 'vy', 'ay')
       component = 2
-    case ('z', 'vz')
+    case ('z', 'vz', 'az')
       component = 3
     end select
     if (component > sim%p%dim) then
@@ -466,8 +480,13 @@ contains
       values = sim%p%x(component, order)
     case ('vx', 'vy', 'vz')
       values = sim%p%v(component, order)
+    case ('ax', 'ay', 'az')
+      ! not written to the results; the acceleration of the last evaluation, for tests
+      values = sim%p%a(component, order)
     case ('rho')
-      values = sim%p%rho(order)
+      do i = 1, sim%p%n
+        values(i) = true_density(sim%p, order(i))
+      end do
     case ('p')
       values = sim%p%p(order)
     case ('e')

@@ -4,7 +4,7 @@ module particles
   use kinds, only: dp
   implicit none
   private
-  public :: particles_t, allocate_particles, reorder_particles, keep_particles, id_order
+  public :: particles_t, allocate_particles, reorder_particles, keep_particles, id_order, true_density
   public :: type_real, type_virtual, type_fixed
 
   integer, parameter :: type_real = 1      !< an ordinary particle
@@ -36,6 +36,9 @@ module particles
     ! its rate -tr(grad v). Zero-sized otherwise.
     real(dp), allocatable :: volume_strain(:), volume_strain_half(:), volume_strain_rate(:)
     logical :: strength = .false.
+    !> Axisymmetric (r, z): each particle is a ring, and `rho` holds the density per unit area of
+    !> the (r, z) plane, eta = 2 pi r rho, so the planar SPH sums apply to it (true_density).
+    logical :: axisymmetric = .false.
     ! Walls of virtual particles (zero-sized unless the case has them). A virtual particle has
     ! its wall's unit normal into the material, friction coefficient and opening time; a real
     ! particle next to a wall gets, at each evaluation, the normal force per unit mass the walls
@@ -163,6 +166,16 @@ contains
     call reorder_particles(p, order)
     p%n = size(order)
   end subroutine keep_particles
+
+  !> The mass density of particle i (rho, or eta / (2 pi r) of a ring).
+  pure real(dp) function true_density(p, i) result(rho)
+    type(particles_t), intent(in) :: p
+    integer, intent(in) :: i
+    real(dp), parameter :: two_pi = 2.0_dp * acos(-1.0_dp)
+
+    rho = p%rho(i)
+    if (p%axisymmetric) rho = rho / (two_pi * max(p%x(1, i), tiny(1.0_dp)))
+  end function true_density
 
   !> Particle indices in increasing id order: output is written in id order whatever the
   !> storage order (position-code sorting) and after removals (ids then have gaps).
