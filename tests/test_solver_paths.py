@@ -134,3 +134,30 @@ def test_killed_run_keeps_its_frames(tmp_path):
         assert results.status == "running"
         assert np.all(np.isfinite(results.frame(-1)["x"]))
         assert results.time(-1) > 0.0
+
+
+@pytest.mark.parametrize("case, edits", [
+    # walls of virtual particles with friction, Drucker-Prager, artificial stress (1 500 particles)
+    ("column_collapse_2d", {"run": {"t_end": 0.0, "n_steps": 150, "output_interval": 0.0},
+                            "particles0": {"spacing": 0.005},
+                            "particles1": {"spacing": 0.005, "x_min": [-0.015, -0.015], "x_max": [0.5, 0.0]},
+                            "particles2": {"spacing": 0.005, "x_min": [-0.015, 0.0], "x_max": [0.0, 0.15]}}),
+    # axisymmetric rings with the axis images and a mirror wall (1 520 rings)
+    ("taylor_bar_axisymmetric", {"run": {"t_end": 0.0, "n_steps": 150, "output_interval": 0.0},
+                                 "particles0": {"spacing": 0.25e-3}}),
+])
+def test_new_physics_does_not_depend_on_thread_count(cases, tmp_path, case, edits):
+    model = pf.Case.from_file(cases / f"{case}.nml")
+    for group, values in edits.items():
+        target = model.run if group == "run" else model.particles[int(group[-1])]
+        target.update(values)
+    path = model.write(tmp_path / f"{case}.nml")
+    outputs = []
+    for threads in (1, 2):
+        out = tmp_path / f"{case}_{threads}.h5"
+        result = run_sphsim(path, "-o", out, "--quiet", threads=threads)
+        assert result.returncode == 0, result.stderr
+        outputs.append(out)
+    with pf.Results(outputs[0]) as results:
+        assert len(results.frame(-1)["x"]) > 1000        # above the threshold for threading
+    assert frames_equal(*outputs)

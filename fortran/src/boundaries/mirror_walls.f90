@@ -18,41 +18,88 @@ module mirror_walls
   use kernel, only: kernel_support, kernel_w_dwdr
   implicit none
   private
-  public :: wall_pairs_t, build_wall_pairs, mirror_vector, mirror_tensor, reflect_escapers
+  public :: wall_pairs_t, image_map_t, build_wall_pairs, mirror_vector, mirror_tensor, x_image, reflect_escapers
 
-  !> Pairs (i, mirror of j across wall k), in rows by i like pair_list_t.
+  !> An image x' = M x + b, v' = M v, sigma' = M sigma M^T: the reflection across one wall plane
+  !> (M = I - 2 n n^T), or across two in turn (a corner where two walls meet: the image of the
+  !> image, without which a particle in the corner misses a quarter of its support).
+  type :: image_map_t
+    real(dp) :: m(3, 3) = 0.0_dp
+    real(dp) :: b(3) = 0.0_dp
+  end type image_map_t
+
+  !> Pairs (i, image of j under map k), in rows by i like pair_list_t.
   type :: wall_pairs_t
     integer :: n_entries = 0
-    integer, allocatable :: start(:), neighbour(:), wall(:)
+    integer, allocatable :: start(:), neighbour(:), wall(:)   !< wall(k): index into maps
     real(dp), allocatable :: w(:), dwdx(:, :)
+    type(image_map_t), allocatable :: maps(:)   !< one per wall, then one per pair of walls
   end type wall_pairs_t
 
 contains
 
-  pure function mirror_vector(wall, v, dim) result(mirrored)
+  pure function reflection(wall) result(map)
     type(wall_settings_t), intent(in) :: wall
+    type(image_map_t) :: map
+    integer :: k
+
+    do k = 1, 3
+      map%m(k, k) = 1.0_dp
+    end do
+    map%m = map%m - 2.0_dp * spread(wall%normal, 2, 3) * spread(wall%normal, 1, 3)
+    map%b = 2.0_dp * dot_product(wall%point, wall%normal) * wall%normal
+  end function reflection
+
+  !> The maps of a list of walls: each wall's reflection, then for walls a < b the reflection
+  !> across a followed by b (index n + (a - 1) n + b).
+  function image_maps(walls) result(maps)
+    type(wall_settings_t), intent(in) :: walls(:)
+    type(image_map_t), allocatable :: maps(:)
+    integer :: n, a, b
+    type(image_map_t) :: first, second
+
+    n = size(walls)
+    allocate (maps(n + n * n))
+    do a = 1, n
+      maps(a) = reflection(walls(a))
+    end do
+    do a = 1, n
+      first = reflection(walls(a))
+      do b = 1, n
+        second = reflection(walls(b))
+        maps(n + (a - 1) * n + b)%m = matmul(second%m, first%m)
+        maps(n + (a - 1) * n + b)%b = matmul(second%m, first%b) + second%b
+      end do
+    end do
+  end function image_maps
+
+  pure function mirror_vector(map, v, dim) result(mirrored)
+    type(image_map_t), intent(in) :: map
     integer, intent(in) :: dim
     real(dp), intent(in) :: v(dim)
     real(dp) :: mirrored(dim)
 
-    mirrored = v - 2.0_dp * dot_product(v, wall%normal(1:dim)) * wall%normal(1:dim)
+    mirrored = matmul(map%m(1:dim, 1:dim), v)
   end function mirror_vector
 
-  !> M t M for a symmetric tensor in (xx, yy, zz, xy, yz, zx) form.
-  pure function mirror_tensor(wall, t) result(mirrored)
-    type(wall_settings_t), intent(in) :: wall
+  pure function x_image(map, x, dim) result(image)
+    type(image_map_t), intent(in) :: map
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: x(dim)
+    real(dp) :: image(dim)
+
+    image = matmul(map%m(1:dim, 1:dim), x) + map%b(1:dim)
+  end function x_image
+
+  !> M t M^T for a symmetric tensor in (xx, yy, zz, xy, yz, zx) form.
+  pure function mirror_tensor(map, t) result(mirrored)
+    type(image_map_t), intent(in) :: map
     real(dp), intent(in) :: t(6)
     real(dp) :: mirrored(6)
-    real(dp) :: m(3, 3), a(3, 3), r(3, 3)
-    integer :: k
+    real(dp) :: a(3, 3), r(3, 3)
 
-    m = 0.0_dp
-    do k = 1, 3
-      m(k, k) = 1.0_dp
-    end do
-    m = m - 2.0_dp * spread(wall%normal, 2, 3) * spread(wall%normal, 1, 3)
     a = reshape([t(1), t(4), t(6), t(4), t(2), t(5), t(6), t(5), t(3)], [3, 3])
-    r = matmul(m, matmul(a, m))
+    r = matmul(map%m, matmul(a, transpose(map%m)))
     mirrored = [r(1, 1), r(2, 2), r(3, 3), r(1, 2), r(2, 3), r(3, 1)]
   end function mirror_tensor
 
@@ -72,6 +119,7 @@ contains
     h_max = 0.0_dp
     if (n > 0) h_max = maxval(h)
     allocate (counts(n))
+    wall_pairs%maps = image_maps(walls)
     if (allocated(wall_pairs%start)) deallocate (wall_pairs%start)
     allocate (wall_pairs%start(n + 1))
     do pass = 1, 2
@@ -106,7 +154,8 @@ contains
     end do
   end subroutine build_wall_pairs
 
-  !> Mirror images of i itself and of its neighbours within reach of i, for every wall near i.
+  !> Mirror images of i itself and of its neighbours within reach of i, for every wall near i
+  !> and for every corner of two walls near i.
   subroutine scan_mirrors(i, walls, x, h, v, pressure, stress, kernel_id, pairs, kappa, h_max, dim, count, &
       wall_pairs, first)
     integer, intent(in) :: i, kernel_id, dim
@@ -116,29 +165,53 @@ contains
     integer, intent(out) :: count
     type(wall_pairs_t), intent(inout), optional :: wall_pairs
     integer, intent(in), optional :: first
-    integer :: w_index, k, j, slot
-    real(dp) :: distance, image(3), dx(3), r, h_ij, w, dwdr, normal_stress, n(3)
+    integer :: a, b, nw
+    logical :: active(size(walls))
 
     count = 0
-    do w_index = 1, size(walls)
-      distance = dot_product(x(1:dim, i) - walls(w_index)%point(1:dim), walls(w_index)%normal(1:dim))
-      if (distance >= 0.5_dp * kappa * (h(i) + h_max)) cycle
-      ! In contact only while approaching the wall or pressing on it.
-      n = walls(w_index)%normal
+    nw = size(walls)
+    do a = 1, nw
+      active(a) = in_contact(walls(a))
+      if (active(a)) call add_images(a)
+    end do
+    do a = 1, nw
+      do b = a + 1, nw
+        if (active(a) .and. active(b)) call add_images(nw + (a - 1) * nw + b)
+      end do
+    end do
+
+  contains
+
+    !> Near the wall, and approaching it or pressing on it (a symmetry plane always).
+    logical function in_contact(wall)
+      type(wall_settings_t), intent(in) :: wall
+      real(dp) :: distance, normal_stress, n(3)
+
+      distance = dot_product(x(1:dim, i) - wall%point(1:dim), wall%normal(1:dim))
+      in_contact = distance < 0.5_dp * kappa * (h(i) + h_max)
+      if (.not. in_contact .or. wall%symmetry) return
+      n = wall%normal
       normal_stress = -pressure(i)
       if (size(stress, 2) > 0) normal_stress = normal_stress + stress(1, i) * n(1)**2 + stress(2, i) * n(2)**2 + &
         stress(3, i) * n(3)**2 + 2.0_dp * (stress(4, i) * n(1) * n(2) + stress(5, i) * n(2) * n(3) + &
         stress(6, i) * n(3) * n(1))
-      if (.not. walls(w_index)%symmetry .and. dot_product(v(1:dim, i), n(1:dim)) >= 0.0_dp .and. &
-        normal_stress >= 0.0_dp) cycle
+      in_contact = dot_product(v(1:dim, i), n(1:dim)) < 0.0_dp .or. normal_stress < 0.0_dp
+    end function in_contact
+
+    subroutine add_images(map_index)
+      integer, intent(in) :: map_index
+      integer :: k, j, slot
+      real(dp) :: image(3), dx(3), r, h_ij, w, dwdr
+      type(image_map_t) :: map
+
+      map = map_for(walls, map_index)
       do k = pairs%start(i) - 1, pairs%start(i + 1) - 1
         if (k == pairs%start(i) - 1) then
           j = i
         else
           j = pairs%neighbour(k)
         end if
-        image(1:dim) = x(1:dim, j) - 2.0_dp * dot_product(x(1:dim, j) - walls(w_index)%point(1:dim), &
-          walls(w_index)%normal(1:dim)) * walls(w_index)%normal(1:dim)
+        image(1:dim) = matmul(map%m(1:dim, 1:dim), x(1:dim, j)) + map%b(1:dim)
         dx(1:dim) = x(1:dim, i) - image(1:dim)
         r = sqrt(sum(dx(1:dim)**2))
         h_ij = 0.5_dp * (h(i) + h(j))
@@ -148,7 +221,7 @@ contains
           slot = first + count - 1
           call kernel_w_dwdr(kernel_id, dim, r, h_ij, w, dwdr)
           wall_pairs%neighbour(slot) = j
-          wall_pairs%wall(slot) = w_index
+          wall_pairs%wall(slot) = map_index
           wall_pairs%w(slot) = w
           if (r > 0.0_dp) then
             wall_pairs%dwdx(1:dim, slot) = dwdr * dx(1:dim) / r
@@ -157,8 +230,30 @@ contains
           end if
         end if
       end do
-    end do
+    end subroutine add_images
+
   end subroutine scan_mirrors
+
+  !> Map `index` of image_maps(walls), computed directly (no shared state inside the threads).
+  pure function map_for(walls, index) result(map)
+    type(wall_settings_t), intent(in) :: walls(:)
+    integer, intent(in) :: index
+    type(image_map_t) :: map
+    type(image_map_t) :: first, second
+    integer :: n, a, b
+
+    n = size(walls)
+    if (index <= n) then
+      map = reflection(walls(index))
+      return
+    end if
+    a = (index - n - 1) / n + 1
+    b = mod(index - n - 1, n) + 1
+    first = reflection(walls(a))
+    second = reflection(walls(b))
+    map%m = matmul(second%m, first%m)
+    map%b = matmul(second%m, first%b) + second%b
+  end function map_for
 
   !> Put back a particle that crossed a wall: mirror its position and its velocities.
   subroutine reflect_escapers(walls, x, v, v_half)
@@ -175,9 +270,9 @@ contains
         if (distance < 0.0_dp) then
           x(1:dim, i) = x(1:dim, i) - 2.0_dp * distance * walls(k)%normal(1:dim)
           if (dot_product(v_half(1:dim, i), walls(k)%normal(1:dim)) < 0.0_dp) &
-            v_half(1:dim, i) = mirror_vector(walls(k), v_half(1:dim, i), dim)
+            v_half(1:dim, i) = mirror_vector(reflection(walls(k)), v_half(1:dim, i), dim)
           if (dot_product(v(1:dim, i), walls(k)%normal(1:dim)) < 0.0_dp) &
-            v(1:dim, i) = mirror_vector(walls(k), v(1:dim, i), dim)
+            v(1:dim, i) = mirror_vector(reflection(walls(k)), v(1:dim, i), dim)
         end if
       end do
       !$omp end parallel do

@@ -74,10 +74,10 @@ contains
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
-        dv(1:dim) = p%v(1:dim, i) - mirror_vector(walls(wall_pairs%wall(k)), p%v(1:dim, j), dim)
+        dv(1:dim) = p%v(1:dim, i) - mirror_vector(wall_pairs%maps(wall_pairs%wall(k)), p%v(1:dim, j), dim)
         if (p%has_walls) then
           if (p%ptype(j) == type_virtual) then
-            n(1:dim) = mirror_vector(walls(wall_pairs%wall(k)), p%wall_normal(1:dim, j), dim)
+            n(1:dim) = mirror_vector(wall_pairs%maps(wall_pairs%wall(k)), p%wall_normal(1:dim, j), dim)
             dv(1:dim) = dot_product(dv(1:dim), n(1:dim)) * n(1:dim)
           end if
         end if

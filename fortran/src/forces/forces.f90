@@ -18,7 +18,7 @@ module forces
   use particles, only: particles_t, type_virtual, true_density
   use wall_particles, only: add_contact, finish_contacts
   use case_type, only: sph_settings_t, wall_settings_t
-  use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor
+  use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor, x_image
   use kernel, only: kernel_w
   use stress_tensor, only: to_matrix, principal_axes
   implicit none
@@ -116,7 +116,7 @@ contains
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
-        associate (wall => walls(wall_pairs%wall(k)))
+        associate (wall => wall_pairs%maps(wall_pairs%wall(k)))
           v_j(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim)
           a_j = mirror_tensor(wall, a(:, j))
           if (p%axisymmetric) then
@@ -239,13 +239,6 @@ contains
     de = de + two_pi * (s_thth - p%p(i)) * p%v(1, i) / p%rho(i)
   end subroutine add_hoop_terms
 
-  pure function x_image(wall, x, dim) result(image)
-    type(wall_settings_t), intent(in) :: wall
-    integer, intent(in) :: dim
-    real(dp), intent(in) :: x(dim)
-    real(dp) :: image(dim)
-    image = x - 2.0_dp * dot_product(x - wall%point(1:dim), wall%normal(1:dim)) * wall%normal(1:dim)
-  end function x_image
 
   !> One neighbour's contribution to particle i's acceleration and energy rate. The neighbour is
   !> particle j, or its mirror image (then v_j and x are the image's).
@@ -349,7 +342,7 @@ contains
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
-        associate (wall => walls(wall_pairs%wall(k)))
+        associate (wall => wall_pairs%maps(wall_pairs%wall(k)))
           weight = p%mass(j) / p%rho(j)
           dv(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim) - p%v(1:dim, i)
           dx(1:dim) = x_image(wall, p%x(1:dim, j), dim) - p%x(1:dim, i)
