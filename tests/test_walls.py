@@ -155,3 +155,67 @@ def test_gate_opens_and_block_leaves_the_domain(tmp_path):
     # every frame holds ids in increasing order, with the removed ones missing
     last = results.frame(-1)
     assert np.all(np.diff(last["id"]) > 0)
+
+
+def test_block_on_an_inclined_segment_wall(tmp_path):
+    """The same law with a real incline: a segment wall at 30 degrees and the block laid on it
+    (positions from a file in the incline's frame), gravity straight down."""
+    theta, friction = math.radians(30.0), 0.3
+    t = np.array([math.cos(theta), -math.sin(theta)])      # down the slope
+    n = np.array([math.sin(theta), math.cos(theta)])       # out of the wall, into the block
+    s, u = np.meshgrid(np.arange(0.05, 0.15, DX) + DX / 2, np.arange(0.0, 0.05, DX) + DX / 2, indexing="ij")
+    points = s.reshape(-1, 1) * t + u.reshape(-1, 1) * n
+    np.savetxt(tmp_path / "block.txt", points)
+    end = 0.7 * t
+    (tmp_path / "incline.nml").write_text(f"""
+&run
+  name = 'incline'
+  dimension = 2
+  t_end = 0.25
+  output_interval = 0.01
+  gravity = 0.0, {-G}
+/
+&sph
+  density = 'continuity'
+  search = 'cell_list'
+  h_factor = 1.2
+/
+&material
+  id = 1
+  model = 'elastic'
+  reference_density = 1000.0
+  youngs_modulus = 1.0e6
+  poisson_ratio = 0.3
+/
+&particles
+  shape = 'file'
+  file = 'block.txt'
+  spacing = {DX}
+  density = 1000.0
+/
+&particles
+  shape = 'segment'
+  x_min = 0.0, 0.0
+  x_max = {float(end[0])!r}, {float(end[1])!r}
+  spacing = {DX}
+  density = 1000.0
+  wall = .true.
+  wall_normal = {float(n[0])!r}, {float(n[1])!r}
+  friction = {friction}
+/
+""")
+    results = run(tmp_path / "incline.nml")
+    assert results.status == "completed"
+    times, along = [], []
+    for k in range(len(results)):
+        frame = results.frame(k)
+        real = frame["type"] == 1
+        times.append(results.time(k))
+        along.append(np.mean(frame["x"][real] * t[0] + frame["y"][real] * t[1]))
+    measured = fitted_acceleration(np.array(times), np.array(along), 0.05)
+    expected = G * (math.sin(theta) - friction * math.cos(theta))
+    assert measured == pytest.approx(expected, rel=0.05), (measured, expected)
+    # and the block stays on the wall (no particle below the segment's line)
+    last = results.frame(-1)
+    real = last["type"] == 1
+    assert np.min(last["x"][real] * n[0] + last["y"][real] * n[1]) > 0.0

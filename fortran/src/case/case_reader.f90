@@ -16,7 +16,7 @@ module case_reader
     density_summation, &
     density_continuity, model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, &
     wall_settings_t, shape_line, shape_rectangle, shape_box, &
-    shape_disc, shape_cylinder, shape_file
+    shape_disc, shape_cylinder, shape_file, shape_segment
   implicit none
   private
   public :: read_case
@@ -571,11 +571,14 @@ contains
       fits = dim == 3
     case ('file')
       generator%shape = shape_file
+    case ('segment')
+      generator%shape = shape_segment
+      fits = dim == 2
     end select
     if (.not. fits) then
       call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'shape')) // &
         "&particles: shape '" // shape // "' does not fit dimension " // to_text(dim) // &
-        "; use 'line' in 1D, 'rectangle' or 'disc' in 2D, 'box' or 'cylinder' in 3D, or 'file'")
+        "; use 'line' in 1D, 'rectangle', 'disc' or 'segment' in 2D, 'box' or 'cylinder' in 3D, or 'file'")
       return
     end if
     call get_integer(context, table, 'material', generator%material, case, error)
@@ -592,9 +595,24 @@ contains
 
     ! Each shape takes its own parameters; one that belongs to another shape is an error.
     select case (generator%shape)
+    case (shape_segment)
+      call check_parameters_for(context, "shape 'segment'", [character(len=12) :: 'x_min', 'x_max', 'wall', &
+        'wall_normal'], [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file', 'offset'], error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
+      if (allocated(error)) return
+      call get_vector(context, table, 'x_max', dim, generator%x_max, case, error)
+      if (allocated(error)) return
+      call get_integer(context, table, 'layers', generator%layers, case, error)
+      if (allocated(error)) return
+      if (sqrt(sum((generator%x_max - generator%x_min)**2)) <= 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'x_max')) // &
+          '&particles: a segment needs x_max different from x_min (its two ends)')
+        return
+      end if
     case (shape_line, shape_rectangle, shape_box)
       call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'x_min', 'x_max'], &
-        [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file'], error)
+        [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file', 'layers'], error)
       if (allocated(error)) return
       call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
       if (allocated(error)) return
@@ -673,7 +691,7 @@ contains
         return
       end if
       if (generator%shape /= shape_rectangle .and. generator%shape /= shape_disc .and. &
-          generator%shape /= shape_file) then
+          generator%shape /= shape_file .and. generator%shape /= shape_segment) then
         call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'shape')) // &
           "&particles: axisymmetric cases take the shapes 'rectangle', 'disc' and 'file'")
         return
@@ -682,6 +700,11 @@ contains
       call check_parameters_for(context, 'a cartesian case', [character(len=12) ::], &
         [character(len=12) :: 'ring_mass'], error)
       if (allocated(error)) return
+    end if
+    if (generator%shape == shape_segment .and. .not. generator%wall) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'shape')) // &
+        "&particles: shape 'segment' makes wall particles: set wall = .true. and wall_normal")
+      return
     end if
     if (generator%wall) then
       if (generator%fixed) then

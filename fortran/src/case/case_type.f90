@@ -10,13 +10,13 @@ module case_type
   public :: resolved_param_t
   public :: density_summation, density_continuity
   public :: model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, wall_settings_t
-  public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file
+  public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file, shape_segment
 
   integer, parameter :: density_summation = 1, density_continuity = 2
   integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
   integer, parameter :: model_drucker_prager = 4, model_krieg = 5
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
-  integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6
+  integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6, shape_segment = 7
 
   type :: run_settings_t
     character(len=:), allocatable :: name
@@ -95,6 +95,7 @@ module case_type
     real(dp) :: h = 0.0_dp
     logical :: fixed = .false.
     logical :: wall = .false.
+    integer :: layers = 3                 !< segment: wall layers
     logical :: equal_mass = .false.       !< axisymmetric: equal ring masses (else a lattice)
     real(dp) :: wall_normal(3) = 0.0_dp   !< unit normal into the material
     real(dp) :: friction = 0.0_dp

@@ -187,14 +187,15 @@ contains
       ! ---- &particles: one group per particle generator
       entry('particles', 'shape', kind_string, '-', '', &
             'generator: a lattice filling x_min..x_max (line 1D, rectangle 2D, box 3D), a disc or ' // &
-            'annulus around centre (2D), a cylinder along z (3D), or positions read from a file', &
-            choices='line|rectangle|box|disc|cylinder|file', required=.true.), &
+            'annulus around centre (2D), a cylinder along z (3D), positions read from a file, or ' // &
+            '(walls, 2D) layers of wall particles along the segment from x_min to x_max', &
+            choices='line|rectangle|box|disc|cylinder|file|segment', required=.true.), &
       entry('particles', 'material', kind_integer, '-', '1', 'material id of the particles', &
             ge=1.0_dp, le=1000.0_dp), &
       entry('particles', 'x_min', kind_real_vector, 'm', '', &
-            'line/rectangle/box: lower corner of the filled region (required there)'), &
+            'line/rectangle/box: lower corner of the filled region; segment: its first end (required there)'), &
       entry('particles', 'x_max', kind_real_vector, 'm', '', &
-            'line/rectangle/box: upper corner of the filled region (required there)'), &
+            'line/rectangle/box: upper corner of the filled region; segment: its second end (required there)'), &
       entry('particles', 'centre', kind_real_vector, 'm', '0', &
             'disc: centre; cylinder: centre of the bottom face'), &
       entry('particles', 'radius', kind_real, 'm', '', 'disc/cylinder: outer radius (required there)', &
@@ -225,6 +226,8 @@ contains
       entry('particles', 'wall', kind_logical, '-', '.false.', &
             'virtual wall particles: move at the given velocity; stress and density extrapolated from the ' // &
             'material beside them (Adami et al. 2012); give several layers to fill the kernel support'), &
+      entry('particles', 'layers', kind_integer, '-', '3', &
+            'segment: layers of wall particles behind the segment (against wall_normal)', ge=1.0_dp, le=20.0_dp), &
       entry('particles', 'wall_normal', kind_real_vector, '-', '', &
             'wall: normal of the wall pointing into the material (any length; required for walls)'), &
       entry('particles', 'friction', kind_real, '-', '0', &

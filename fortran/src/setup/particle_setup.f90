@@ -11,7 +11,7 @@ module particle_setup
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
   use case_type, only: case_t, generator_settings_t, model_krieg, shape_line, shape_rectangle, shape_box, &
-    shape_disc, shape_cylinder, shape_file
+    shape_disc, shape_cylinder, shape_file, shape_segment
   use particles, only: particles_t, allocate_particles, type_real, type_fixed, type_virtual
   use material_models, only: has_strength, has_volume_strain, n_history_of
   implicit none
@@ -125,6 +125,8 @@ contains
       return
     end if
     select case (gen%shape)
+    case (shape_segment)
+      call segment_layers(gen%x_min, gen%x_max, gen%wall_normal, gen%spacing, gen%layers, made%x)
     case (shape_line, shape_rectangle, shape_box)
       call lattice(gen%x_min, gen%x_max, gen%spacing, gen%offset, dim, made%x, error)
     case (shape_disc, shape_cylinder)
@@ -254,6 +256,29 @@ contains
       end do
     end do
   end subroutine lattice
+
+  !> Wall particles along the segment a..b (2D): nint(|b - a| / spacing) per layer at the centres
+  !> of equal intervals, layer l at (l - 1/2) spacing behind the segment (against the normal), so
+  !> the segment is the wall surface as for a rectangle of wall particles.
+  subroutine segment_layers(a, b, normal, spacing, layers, x)
+    real(dp), intent(in) :: a(3), b(3), normal(3), spacing
+    integer, intent(in) :: layers
+    real(dp), allocatable, intent(out) :: x(:, :)
+    real(dp) :: length, step(2)
+    integer :: n, k, l, next
+
+    length = sqrt(sum((b(1:2) - a(1:2))**2))
+    n = max(1, nint(length / spacing))
+    step = (b(1:2) - a(1:2)) / real(n, dp)
+    allocate (x(2, n * layers))
+    next = 0
+    do l = 1, layers
+      do k = 1, n
+        next = next + 1
+        x(:, next) = a(1:2) + (real(k, dp) - 0.5_dp) * step - (real(l, dp) - 0.5_dp) * spacing * normal(1:2)
+      end do
+    end do
+  end subroutine segment_layers
 
   !> Keep the points whose distance from the z axis through `centre` is in [inner, outer).
   subroutine keep_annulus(x, centre, inner, outer)
