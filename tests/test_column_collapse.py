@@ -71,7 +71,9 @@ def test_time_step_past_the_limit_fails_detectably():
 @pytest.mark.validation
 @pytest.mark.parametrize("aspect", [0.5, 1.0, 2.0])
 def test_collapse_follows_the_scaling_laws(aspect):
-    spacing = 0.005
+    """Issue 5's check at the bench's finer spacing (about 10 to 25 minutes each on one core).
+    Measured (README): heights within 3 %, run-outs 15-16 % short of the laws at a = 1 and 2."""
+    spacing = 0.0025
     case, width, height = collapse_case(aspect, spacing, t_end=1.0)
     results = run(case)
     run_out, at_wall, speed = final_profile(results, spacing)

@@ -171,9 +171,8 @@ contains
   pure function wall_part(force, push, n, friction, dim) result(kept)
     real(dp), intent(in) :: force(3), push, n(3), friction
     integer, intent(in) :: dim
-    real(dp) :: kept(3)
+    real(dp) :: kept(dim)
 
-    kept = 0.0_dp
     if (friction > 0.0_dp) then
       kept(1:dim) = push * n(1:dim)
     else
