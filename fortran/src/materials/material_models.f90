@@ -59,7 +59,11 @@ contains
         p%p(i) = elastic_pressure(materials(m)%bulk_modulus, materials(m)%reference_density, rho)
         p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, rho)
       case (model_drucker_prager, model_krieg)
-        p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, rho)
+        ! A granular material that loosens (a free-falling stream, particles separating) keeps
+        ! the wave speed of its packed state: the density estimate of separating particles
+        ! falls without bound and would collapse the CFL step, while their stiffness does not grow.
+        p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, &
+          max(rho, materials(m)%reference_density))
       end select
     end do
     !$omp end parallel do
