@@ -50,7 +50,7 @@ contains
     do i = 1, p%n
       if (p%ptype(i) /= type_fixed) p%v(:, i) = p%v_half(:, i) + half * p%a(:, i)
       p%e(i) = p%e_half(i) + half * p%de(i)
-      if (integrate_density) p%rho(i) = p%rho_half(i) + half * p%drho(i)
+      if (integrate_density) p%rho(i) = advanced_density(p%rho_half(i), p%rho(i), half * p%drho(i))
       if (p%strength) p%stress(:, i) = p%stress_half(:, i) + half * p%stress_rate(:, i)
       if (volumetric) p%volume_strain(i) = p%volume_strain_half(i) + half * p%volume_strain_rate(i)
     end do
@@ -72,12 +72,26 @@ contains
     do i = 1, p%n
       if (p%ptype(i) /= type_fixed) p%v_half(:, i) = p%v_half(:, i) + span * p%a(:, i)
       p%e_half(i) = p%e_half(i) + span * p%de(i)
-      if (integrate_density) p%rho_half(i) = p%rho_half(i) + span * p%drho(i)
+      if (integrate_density) p%rho_half(i) = advanced_density(p%rho_half(i), p%rho(i), span * p%drho(i))
       if (p%strength) p%stress_half(:, i) = p%stress_half(:, i) + span * p%stress_rate(:, i)
       if (volumetric) p%volume_strain_half(i) = p%volume_strain_half(i) + span * p%volume_strain_rate(i)
     end do
     !$omp end parallel do
   end subroutine kick
+
+  !> rho_start + change, unless that loses more than half of rho_rate (the density the rate was
+  !> evaluated with): then rho_start exp(change / rho_rate), the same to first order but never
+  !> negative. Only a particle torn away from its neighbours (a loosening granular stream at an
+  !> outlet's edge) expands that fast in one step.
+  elemental real(dp) function advanced_density(rho_start, rho_rate, change) result(rho)
+    real(dp), intent(in) :: rho_start, rho_rate, change
+
+    if (change >= -0.5_dp * rho_rate) then
+      rho = rho_start + change
+    else
+      rho = rho_start * exp(change / rho_rate)
+    end if
+  end function advanced_density
 
   !> x_{n+1} = x_n + dt * x_dot, with x_dot = v_{n+1/2} or its XSPH-smoothed form.
   subroutine drift(p, dt, use_x_dot)
