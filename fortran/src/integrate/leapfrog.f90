@@ -41,16 +41,17 @@ contains
     logical, intent(in) :: integrate_density
     integer :: i
     real(dp) :: half
-    logical :: volumetric
+    logical :: volumetric, granular
 
     half = 0.5_dp * dt_previous
     volumetric = size(p%volume_strain) > 0
-    !$omp parallel do default(none) shared(p, half, integrate_density, volumetric) private(i) schedule(static) &
+    granular = volumetric
+    !$omp parallel do default(none) shared(p, half, integrate_density, volumetric, granular) private(i) schedule(static) &
     !$omp if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_fixed) p%v(:, i) = p%v_half(:, i) + half * p%a(:, i)
       p%e(i) = p%e_half(i) + half * p%de(i)
-      if (integrate_density) p%rho(i) = advanced_density(p%rho_half(i), p%rho(i), half * p%drho(i))
+      if (integrate_density) p%rho(i) = advanced_density(p%rho_half(i), p%rho(i), half * p%drho(i), granular)
       if (p%strength) p%stress(:, i) = p%stress_half(:, i) + half * p%stress_rate(:, i)
       if (volumetric) p%volume_strain(i) = p%volume_strain_half(i) + half * p%volume_strain_rate(i)
     end do
@@ -63,30 +64,33 @@ contains
     logical, intent(in) :: integrate_density
     integer :: i
     real(dp) :: span
-    logical :: volumetric
+    logical :: volumetric, granular   ! granular: the case has Drucker-Prager or Krieg material
 
     span = 0.5_dp * (dt_previous + dt)
     volumetric = size(p%volume_strain) > 0
-    !$omp parallel do default(none) shared(p, span, integrate_density, volumetric) private(i) schedule(static) &
+    granular = volumetric
+    !$omp parallel do default(none) shared(p, span, integrate_density, volumetric, granular) private(i) schedule(static) &
     !$omp if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_fixed) p%v_half(:, i) = p%v_half(:, i) + span * p%a(:, i)
       p%e_half(i) = p%e_half(i) + span * p%de(i)
-      if (integrate_density) p%rho_half(i) = advanced_density(p%rho_half(i), p%rho(i), span * p%drho(i))
+      if (integrate_density) p%rho_half(i) = advanced_density(p%rho_half(i), p%rho(i), span * p%drho(i), granular)
       if (p%strength) p%stress_half(:, i) = p%stress_half(:, i) + span * p%stress_rate(:, i)
       if (volumetric) p%volume_strain_half(i) = p%volume_strain_half(i) + span * p%volume_strain_rate(i)
     end do
     !$omp end parallel do
   end subroutine kick
 
-  !> rho_start + change, unless that loses more than half of rho_rate (the density the rate was
-  !> evaluated with): then rho_start exp(change / rho_rate), the same to first order but never
-  !> negative. Only a particle torn away from its neighbours (a loosening granular stream at an
-  !> outlet's edge) expands that fast in one step.
-  elemental real(dp) function advanced_density(rho_start, rho_rate, change) result(rho)
+  !> rho_start + change; for granular materials, if that loses more than half of rho_rate (the
+  !> density the rate was evaluated with), rho_start exp(change / rho_rate) instead, the same to
+  !> first order but never negative: a grain torn away from its neighbours (a loosening stream at
+  !> an outlet's edge) may expand that fast. For other materials a density that goes negative is
+  !> what betrays a time step past the stable limit, so it is left to be detected.
+  elemental real(dp) function advanced_density(rho_start, rho_rate, change, granular) result(rho)
     real(dp), intent(in) :: rho_start, rho_rate, change
+    logical, intent(in) :: granular
 
-    if (change >= -0.5_dp * rho_rate) then
+    if (.not. granular .or. change >= -0.5_dp * rho_rate) then
       rho = rho_start + change
     else
       rho = rho_start * exp(change / rho_rate)
