@@ -12,6 +12,20 @@ from pysph_fortran import Results, run
 
 G = 9.81
 DX = 0.005
+#: The elastic block (rho 1000, E 1 MPa) and its discretisation, shared by every case here.
+BLOCK_SPH_AND_MATERIAL = """&sph
+  density = 'continuity'
+  search = 'cell_list'
+  h_factor = 1.2
+/
+&material
+  id = 1
+  model = 'elastic'
+  reference_density = 1000.0
+  youngs_modulus = 1.0e6
+  poisson_ratio = 0.3
+/
+"""
 
 
 def block_case(tmp_path, name, gravity, friction, t_end, floor_velocity=0.0, gate_time=0.0, domain=False,
@@ -28,20 +42,7 @@ def block_case(tmp_path, name, gravity, friction, t_end, floor_velocity=0.0, gat
 """
     if domain:
         text += "  domain_min = -0.2, -0.2\n  domain_max = 0.8, 0.2\n"
-    text += f"""/
-&sph
-  density = 'continuity'
-  search = 'cell_list'
-  h_factor = 1.2
-/
-&material
-  id = 1
-  model = 'elastic'
-  reference_density = 1000.0
-  youngs_modulus = 1.0e6
-  poisson_ratio = 0.3
-/
-&particles
+    text += "/\n" + BLOCK_SPH_AND_MATERIAL + f"""&particles
   shape = 'rectangle'
   x_min = 0.0, 0.0
   x_max = 0.1, 0.05
@@ -175,19 +176,7 @@ def test_block_on_an_inclined_segment_wall(tmp_path):
   output_interval = 0.01
   gravity = 0.0, {-G}
 /
-&sph
-  density = 'continuity'
-  search = 'cell_list'
-  h_factor = 1.2
-/
-&material
-  id = 1
-  model = 'elastic'
-  reference_density = 1000.0
-  youngs_modulus = 1.0e6
-  poisson_ratio = 0.3
-/
-&particles
+{BLOCK_SPH_AND_MATERIAL}&particles
   shape = 'file'
   file = 'block.txt'
   spacing = {DX}

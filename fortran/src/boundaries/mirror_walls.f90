@@ -50,26 +50,16 @@ contains
     map%b = 2.0_dp * dot_product(wall%point, wall%normal) * wall%normal
   end function reflection
 
-  !> The maps of a list of walls: each wall's reflection, then for walls a < b the reflection
-  !> across a followed by b (index n + (a - 1) n + b).
+  !> The maps of a list of walls: each wall's reflection, then for each pair (a, b) the
+  !> reflection across a followed by b, at index n + (a - 1) n + b (scan_mirrors uses a < b).
   function image_maps(walls) result(maps)
     type(wall_settings_t), intent(in) :: walls(:)
     type(image_map_t), allocatable :: maps(:)
-    integer :: n, a, b
-    type(image_map_t) :: first, second
+    integer :: k
 
-    n = size(walls)
-    allocate (maps(n + n * n))
-    do a = 1, n
-      maps(a) = reflection(walls(a))
-    end do
-    do a = 1, n
-      first = reflection(walls(a))
-      do b = 1, n
-        second = reflection(walls(b))
-        maps(n + (a - 1) * n + b)%m = matmul(second%m, first%m)
-        maps(n + (a - 1) * n + b)%b = matmul(second%m, first%b) + second%b
-      end do
+    allocate (maps(size(walls) + size(walls)**2))
+    do k = 1, size(maps)
+      maps(k) = map_for(walls, k)
     end do
   end function image_maps
 

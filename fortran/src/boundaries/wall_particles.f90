@@ -7,11 +7,10 @@
 !> to pressure and deviatoric stress), with the Shepard weights W_wf:
 !>   p_w = (sum_f p_f W_wf + (g - a_w) . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf
 !>   s_w = sum_f s_f W_wf / sum_f W_wf,   rho_w, c_w likewise.
-!> The hydrostatic term keeps a column under gravity at rest against the wall. The deviator is
-!> then mirrored across the wall plane, s_w <- M s_w M with M = I - 2 n n^T: the shear stress on
-!> the wall plane changes sign, so the pair sums see zero shear traction there (free slip, as the
-!> mirror walls do), while the normal stresses along the wall are continued and complete the
-!> kernel support of their gradients (a vertical wall still helps carry a column's weight).
+!> The hydrostatic term keeps a column under gravity at rest against the wall. In the pair sums
+!> (forces) the bracket of a wall pair loses its shear part on the wall plane, so the wall carries
+!> no shear traction (free slip), while the normal stresses along the wall complete the kernel
+!> support of their gradients (a vertical wall still helps carry a column's weight).
 !>
 !> Each pair of a material particle i with a wall particle j sees the wall move only along its
 !> normal n_j: relative velocities enter the velocity gradient, continuity and viscosity through
@@ -88,25 +87,6 @@ contains
     end do
     !$omp end parallel do
   end subroutine update_wall_state
-
-  !> M s M, M = I - 2 n n^T, for a symmetric tensor (xx, yy, zz, xy, yz, zx).
-  pure function mirrored(s, normal, dim) result(t)
-    real(dp), intent(in) :: s(6), normal(:)
-    integer, intent(in) :: dim
-    real(dp) :: t(6), n(3), m(3, 3), a(3, 3)
-    integer :: k
-
-    n = 0.0_dp
-    n(1:dim) = normal(1:dim)
-    m = 0.0_dp
-    do k = 1, 3
-      m(k, k) = 1.0_dp
-    end do
-    m = m - 2.0_dp * spread(n, 2, 3) * spread(n, 1, 3)
-    a = reshape([s(1), s(4), s(6), s(4), s(2), s(5), s(6), s(5), s(3)], [3, 3])
-    a = matmul(m, matmul(a, m))
-    t = [a(1, 1), a(2, 2), a(3, 3), a(1, 2), a(2, 3), a(3, 1)]
-  end function mirrored
 
   !> Add the normal pair force per unit mass `push` of wall particle j on particle i to i's
   !> contact sums: the net normal force, and the normal, friction and wall velocity weighted by

@@ -545,7 +545,7 @@ contains
     type(case_t), intent(inout) :: case
     type(generator_settings_t), intent(out) :: generator
     type(error_t), allocatable, intent(out) :: error
-    character(len=:), allocatable :: shape
+    character(len=:), allocatable :: shape, layout
     integer :: d, k, dim, line
     logical :: fits
 
@@ -677,9 +677,9 @@ contains
     call get_logical(context, table, 'wall', generator%wall, case, error)
     if (allocated(error)) return
     if (case%run%axisymmetric) then
-      call get_string(context, table, 'ring_mass', shape, case, error)
+      call get_string(context, table, 'ring_mass', layout, case, error)
       if (allocated(error)) return
-      generator%equal_mass = shape == 'equal'
+      generator%equal_mass = layout == 'equal'
       if (generator%shape == shape_rectangle .and. generator%x_min(1) < 0.0_dp) then
         call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'x_min')) // &
           '&particles: axisymmetric: x is the radius and must be >= 0; x_min(1) = ' // to_text(generator%x_min(1)))

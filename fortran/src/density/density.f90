@@ -5,7 +5,6 @@ module density
   use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
   use kernel, only: kernel_w
-  use case_type, only: wall_settings_t
   use mirror_walls, only: wall_pairs_t, mirror_vector
   use particles, only: particles_t, type_virtual
   implicit none
@@ -41,16 +40,15 @@ contains
 
   !> drho_i/dt = sum_j m_j (v_i - v_j) . grad_i W_ij  (mirror images across walls included;
   !> with a wall particle j only the normal part of v_i - v_j counts, see wall_particles)
-  subroutine continuity_rate(pairs, wall_pairs, walls, p)
+  subroutine continuity_rate(pairs, wall_pairs, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
-    type(wall_settings_t), intent(in) :: walls(:)
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim
     real(dp) :: sum_i, dv(3), n(3), weight
 
     dim = p%dim
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim) private(i, j, k, sum_i, dv, n, weight) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim) private(i, j, k, sum_i, dv, n, weight) &
     !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = 0.0_dp

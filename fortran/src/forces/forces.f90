@@ -17,7 +17,7 @@ module forces
   use pair_list, only: pair_list_t
   use particles, only: particles_t, type_virtual, true_density
   use wall_particles, only: add_contact, finish_contacts
-  use case_type, only: sph_settings_t, wall_settings_t
+  use case_type, only: sph_settings_t
   use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor, x_image
   use kernel, only: kernel_w
   use stress_tensor, only: to_matrix, principal_axes
@@ -43,10 +43,9 @@ contains
     !$omp end parallel do
   end subroutine stress_over_rho2
 
-  subroutine momentum_and_energy(pairs, wall_pairs, walls, sph, kernel_id, gravity, p)
+  subroutine momentum_and_energy(pairs, wall_pairs, sph, kernel_id, gravity, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
-    type(wall_settings_t), intent(in) :: walls(:)
     type(sph_settings_t), intent(in) :: sph
     integer, intent(in) :: kernel_id
     real(dp), intent(in) :: gravity(3)
@@ -69,7 +68,7 @@ contains
     end if
     v_j = 0.0_dp
     r_j = 0.0_dp
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, sph, p, a, w_ref, dim, use_artificial, gravity) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, a, w_ref, dim, use_artificial, gravity) &
     !$omp private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, wall_acc) &
     !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
@@ -291,10 +290,9 @@ contains
   !> dW_ij/dx_i^b (Randles & Libersky 1996; Bonet & Lok 1999), which makes the gradient exact for
   !> linear velocity fields also where the support is cut by a free surface: uncorrected, a
   !> surface particle sees about half its tangential strain rate, which softens a plate in bending.
-  subroutine velocity_gradient(pairs, wall_pairs, walls, corrected, p)
+  subroutine velocity_gradient(pairs, wall_pairs, corrected, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
-    type(wall_settings_t), intent(in) :: walls(:)
     logical, intent(in) :: corrected
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, a, b
@@ -304,7 +302,7 @@ contains
     dim = p%dim
     dv = 0.0_dp
     dx = 0.0_dp
-    !$omp parallel do default(none) shared(pairs, wall_pairs, walls, p, dim, corrected) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, corrected) &
     !$omp private(i, j, k, a, b, grad, moment, dv, dx, gw, weight, inverse, invertible, n) schedule(static)
     do i = 1, p%n
       grad = 0.0_dp
