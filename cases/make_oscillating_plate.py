@@ -45,6 +45,21 @@ def write(folder, across=6, vf=0.01):
     return dx
 
 
+#: The cases whose particle files this script writes (pysph-fortran study finds it by this).
+CASES = ("oscillating_plate_2d",)
+
+
+def refine(case, factor, folder):
+    """The plate case with the spacing times `factor` (rounded to a whole number of particles
+    through the thickness), its particle files written into `folder`."""
+    across = max(2, round(THICKNESS / float(case.particles[0]["spacing"]) / factor))
+    spacing = write(folder, across)
+    for group, name in zip(case.particles, ("oscillating_plate_2d.plate", "oscillating_plate_2d.clamp")):
+        group["spacing"] = spacing
+        group["file"] = str(Path(folder).resolve() / name)
+    return case
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--across", type=int, default=6, help="particles through the thickness (default 6)")

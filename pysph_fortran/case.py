@@ -36,8 +36,9 @@ from .errors import CaseError, ResultsIOError, load_api, raise_for_status
 
 __all__ = ["Case", "describe_parameters", "format_value"]
 
-#: Groups that appear at most once, in the order they are written.
-SINGLE_GROUPS = ("run", "sph")
+#: Groups that appear at most once, in the order they are written.  ``&reference`` (what the
+#: studies measure the case against) is written only when it has parameters.
+SINGLE_GROUPS = ("run", "sph", "reference")
 #: Repeated groups: file group name -> ``Case`` attribute.
 REPEATED_GROUPS = {"material": "materials", "particles": "particles", "wall": "walls"}
 
@@ -133,6 +134,9 @@ class Case:
     ----------
     run, sph:
         Parameters of the ``&run`` and ``&sph`` groups.
+    reference:
+        The optional ``&reference`` group: the error metric and reference value that
+        ``pysph-fortran study`` measures the case against.
     materials, particles:
         One dict per ``&material`` / ``&particles`` group, in file order.
 
@@ -143,9 +147,10 @@ class Case:
     scalar; ``==`` treats the two as equal.
     """
 
-    def __init__(self, run=None, sph=None, materials=None, particles=None, walls=None):
+    def __init__(self, run=None, sph=None, materials=None, particles=None, walls=None, reference=None):
         self.run = _group(run, "&run")
         self.sph = _group(sph, "&sph")
+        self.reference = _group(reference, "&reference")
         self.materials = [_group(m, "&material") for m in (materials or [])]
         self.particles = [_group(p, "&particles") for p in (particles or [])]
         self.walls = [_group(w, "&wall") for w in (walls or [])]
@@ -160,7 +165,7 @@ class Case:
             namelist = f90nml.reads(text)
         except Exception as exc:  # f90nml raises assorted exception types
             raise CaseError(f"cannot parse case file: {exc}") from exc
-        groups = {"run": None, "sph": None, "materials": [], "particles": [], "walls": []}
+        groups = {"run": None, "sph": None, "reference": None, "materials": [], "particles": [], "walls": []}
         for name, value in namelist.items():
             name = name.lower()
             # f90nml gives one Namelist for a group that appears once and a
@@ -190,7 +195,10 @@ class Case:
     def groups(self):
         """Yield ``(group_name, params)`` in file order."""
         for name in SINGLE_GROUPS:
-            yield name, getattr(self, name)
+            params = getattr(self, name)
+            if name == "reference" and not any(v is not None for v in params.values()):
+                continue  # optional: an empty &reference would lack its required metric
+            yield name, params
         for name, attr in REPEATED_GROUPS.items():
             for params in getattr(self, attr):
                 yield name, params
@@ -281,7 +289,8 @@ class Case:
     def __repr__(self):
         return (
             f"Case(run={self.run!r}, sph={self.sph!r}, "
-            f"materials={self.materials!r}, particles={self.particles!r}, walls={self.walls!r})"
+            f"materials={self.materials!r}, particles={self.particles!r}, walls={self.walls!r}, "
+            f"reference={self.reference!r})"
         )
 
 

@@ -1,6 +1,7 @@
 """The ``pysph-fortran`` command line.
 
 Subcommands: ``run`` a case, ``info`` and ``plot`` a results file,
+``study`` a family of variants of a case (accuracy against speed, stability),
 ``describe`` the case parameters.  Exit status: 0 success, 1 other failure
 (e.g. the compiled extension is missing), 2 bad case or usage, 3 the
 simulation failed, 4 a file could not be read or written.
@@ -87,6 +88,56 @@ def build_parser() -> argparse.ArgumentParser:
         help="do not overlay the exact Riemann solution on shock-tube cases",
     )
 
+    study = commands.add_parser(
+        "study", help="run a family of variants of a case and chart them",
+        description="Studies of a case, each variant run by sphsim with one thread, as many at "
+        "a time as --workers; results per variant are kept under OUT, so an interrupted study "
+        "resumes where it stopped.",
+    )
+    kinds = study.add_subparsers(dest="study", metavar="STUDY", required=True)
+    accuracy = kinds.add_parser(
+        "accuracy-speed", help="error against wall time over resolutions, kernels, density forms, searches",
+        description="Run resolution levels, the other kernels, the other density form and the "
+        "other neighbour searches of each CASE (give the 3-D and the axisymmetric form of a "
+        "scene as two cases to compare model forms); measure each against the case's "
+        "&reference; write OUT/accuracy_speed.json and OUT/accuracy_speed.png (error against "
+        "wall time, log axes, Pareto front marked).",
+    )
+    accuracy.add_argument("cases", metavar="CASE", nargs="+", help="case file(s) with a &reference group")
+    accuracy.add_argument(
+        "--levels", metavar="F", type=float, nargs="+",
+        help="spacing factors of the resolution levels (default: 2 1 0.5 0.25 in 1-D, 1.5 1 0.75 "
+        "in 2-D and 3-D; 1 = the case as shipped, 0.5 = twice as fine)",
+    )
+    accuracy.add_argument(
+        "--at", metavar="F", type=float, default=1.0,
+        help="spacing factor at which the kernel, density and search variants run (default 1)",
+    )
+    accuracy.add_argument(
+        "--only", metavar="FAMILY", nargs="+", choices=("resolution", "kernel", "density", "search"),
+        help="run only these families of variants",
+    )
+    stab = kinds.add_parser(
+        "stability", help="sweep the settings where SPH is known to fail and classify each run",
+        description="Run each CASE with the settings where SPH is known to fail (a time step "
+        "past the CFL limit, a smoothing length too small or too large, artificial stress off, "
+        "summation density at free surfaces) besides its own, classify every run as stable or "
+        "failed (non-finite value, time step collapse, particles escaping, energy growth, "
+        "fragmentation) with the time it happened; write OUT/stability.json and OUT/stability.png.",
+    )
+    stab.add_argument("cases", metavar="CASE", nargs="+", help="case file(s)")
+    stab.add_argument(
+        "--t-end", metavar="T", type=float,
+        help="end each run at this time (default: the case's own end time)",
+    )
+    for sub in (accuracy, stab):
+        sub.add_argument("-o", "--output", metavar="OUT", type=Path, default=Path("study"),
+                         help="folder for the runs, the JSON table and the chart (default: ./study)")
+        sub.add_argument("--workers", metavar="N", type=int,
+                         help="runs at a time (default: the number of cores)")
+        sub.add_argument("--time-limit", metavar="S", type=float,
+                         help="stop any run after S wall seconds and record it as failed")
+
     describe = commands.add_parser(
         "describe", help="list the case parameters",
         description="Print every case-file parameter with its type, default and meaning.",
@@ -145,6 +196,31 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    from . import study
+
+    if args.workers is not None and args.workers < 1:
+        raise CaseError(f"--workers {args.workers}: must be at least 1")
+    for path in args.cases:
+        if not Path(path).is_file():
+            raise ResultsIOError(f"{path}: no such case file")
+    if args.study == "accuracy-speed":
+        try:
+            table = study.accuracy_speed(args.cases, args.output, levels=args.levels, at=args.at,
+                                         families=args.only, workers=args.workers, timeout=args.time_limit)
+        except ValueError as exc:
+            raise CaseError(str(exc)) from None
+        print(f"{len(table['variants'])} variants; Pareto front: {', '.join(table['pareto']) or 'none'}")
+        print(f"table {args.output / 'accuracy_speed.json'}, chart {args.output / 'accuracy_speed.png'}")
+    else:
+        table = study.stability(args.cases, args.output, t_end=args.t_end, workers=args.workers,
+                                timeout=args.time_limit)
+        failed = [r["name"] for r in table["runs"] if r["outcome"] != "stable"]
+        print(f"{len(table['runs'])} runs, {len(failed)} failed: {', '.join(failed) or 'none'}")
+        print(f"map {args.output / 'stability.json'}, figure {args.output / 'stability.png'}")
+    return 0
+
+
 def _cmd_describe(args) -> int:
     from .case import describe_parameters
 
@@ -152,7 +228,8 @@ def _cmd_describe(args) -> int:
     return 0
 
 
-_COMMANDS = {"run": _cmd_run, "info": _cmd_info, "plot": _cmd_plot, "describe": _cmd_describe}
+_COMMANDS = {"run": _cmd_run, "info": _cmd_info, "plot": _cmd_plot, "study": _cmd_study,
+             "describe": _cmd_describe}
 
 
 def main(argv=None) -> int:

@@ -3,8 +3,11 @@ py.install_sources(
   'case.py',
   'cli.py',
   'errors.py',
+  'failures.py',
+  'metrics.py',
   'plot.py',
   'results.py',
   'riemann.py',
   'simulation.py',
+  'study.py',
   subdir: 'pysph_fortran')

@@ -171,7 +171,7 @@ class Results:
         back to parsing :attr:`case_text`.
         """
         params = self.case_params
-        groups = {"run": {}, "sph": {}, "materials": {}, "particles": {}, "walls": {}}
+        groups = {"run": {}, "sph": {}, "reference": {}, "materials": {}, "particles": {}, "walls": {}}
         for key, value in params.items():
             match = _PARAM.match(key)
             if not match:

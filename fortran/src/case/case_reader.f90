@@ -52,7 +52,7 @@ contains
     do k = 1, size(groups)
       if (.not. is_choice(trim(groups(k)%name), known_groups)) then
         call fatal_error(error, status_case_error, where(path, groups(k)%line) // "unknown group '&" // &
-          trim(groups(k)%name) // "'; the groups are &run, &sph, &material, &particles, &wall")
+          trim(groups(k)%name) // "'; the groups are &run, &sph, &material, &particles, &wall, &reference")
         return
       end if
       call check_names(path, groups(k), table, error)
@@ -65,6 +65,11 @@ contains
     if (n_run /= 1) then
       call fatal_error(error, status_case_error, path // ": the case needs exactly one '&run' group, found " // &
         to_text(n_run))
+      return
+    end if
+    if (count_groups(groups, 'reference') > 1) then
+      call fatal_error(error, status_case_error, path // ": at most one '&reference' group is allowed, found " // &
+        to_text(count_groups(groups, 'reference')))
       return
     end if
     if (n_sph > 1) then
@@ -122,6 +127,12 @@ contains
         axis%symmetry = .true.
         case%walls = [case%walls, axis]
       end block
+    end if
+
+    if (count_groups(groups, 'reference') == 1) then
+      call open_group(path, groups, 'reference', 1, context)
+      call read_reference(context, table, case, error)
+      if (allocated(error)) return
     end if
 
     allocate (case%generators(n_particles))
@@ -567,6 +578,57 @@ contains
     end if
     wall%normal = wall%normal / length
   end subroutine read_wall
+
+  !> The case's reference (what the studies measure it against). Nothing in the solver depends on
+  !> it; it is checked here so that a study never starts on a reference it cannot evaluate.
+  subroutine read_reference(context, table, case, error)
+    type(group_context_t), intent(in) :: context
+    type(param_def_t), intent(in) :: table(:)
+    type(case_t), intent(inout) :: case
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: metric, source
+    real(dp) :: value
+    real(dp), allocatable :: window(:)
+
+    call get_string(context, table, 'metric', metric, case, error)
+    if (allocated(error)) return
+    call get_string(context, table, 'source', source, case, error)
+    if (allocated(error)) return
+    if (metric == 'riemann_l1') then
+      call only_parameters(context, "metric 'riemann_l1'", [character(len=8) :: 'metric', 'window', 'source'], &
+        error)
+      if (allocated(error)) return
+      if (case%run%dimension /= 1) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'metric')) // &
+          "&reference: metric 'riemann_l1' needs dimension = 1")
+        return
+      end if
+      call get_list(context, table, 'window', window, case, error)
+      if (allocated(error)) return
+      if (size(window) /= 2) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'window')) // &
+          "&reference: window needs two values x_min, x_max")
+        return
+      end if
+      if (window(2) <= window(1)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'window')) // &
+          "&reference: window = " // to_text(window(1)) // ", " // to_text(window(2)) // &
+          ": x_max must exceed x_min")
+        return
+      end if
+    else
+      call only_parameters(context, "metric '" // metric // "'", [character(len=8) :: 'metric', 'value', 'source'], &
+        error)
+      if (allocated(error)) return
+      if (.not. given(context, 'value')) then
+        call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+          "&reference: metric '" // metric // "' needs its reference value (value = ..., > 0)")
+        return
+      end if
+      call get_real(context, table, 'value', value, case, error)
+      if (allocated(error)) return
+    end if
+  end subroutine read_reference
 
   subroutine read_generator(context, table, case, generator, error)
     type(group_context_t), intent(in) :: context
@@ -1168,6 +1230,19 @@ contains
       if (context%group%entries(k)%key == name) line = context%group%entries(k)%line
     end do
   end function entry_line
+
+  !> Whether the group sets the parameter itself (rather than leaving it at its default).
+  logical function given(context, name)
+    type(group_context_t), intent(in) :: context
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    given = .false.
+    if (.not. context%present) return
+    do k = 1, size(context%group%entries)
+      if (context%group%entries(k)%key == name) given = .true.
+    end do
+  end function given
 
   integer function count_groups(groups, name) result(n)
     type(nml_group_t), intent(in) :: groups(:)

@@ -16,7 +16,7 @@ module parameters
   integer, parameter :: kind_real_vector = 5   !< one to three reals (x, y, z)
   integer, parameter :: kind_real_list = 6     !< a table column: two to 100 reals
 
-  character(len=*), parameter :: known_groups = 'run|sph|material|particles|wall'
+  character(len=*), parameter :: known_groups = 'run|sph|material|particles|wall|reference'
 
   type :: param_def_t
     character(len=:), allocatable :: group
@@ -251,7 +251,20 @@ contains
       ! ---- &wall: rigid frictionless planes, one group per wall
       entry('wall', 'point', kind_real_vector, 'm', '0', 'a point on the wall plane'), &
       entry('wall', 'normal', kind_real_vector, '-', '', &
-            'normal of the plane, pointing into the material (any length)', required=.true.) &
+            'normal of the plane, pointing into the material (any length)', required=.true.), &
+      ! ---- &reference: what the case is checked against (at most one group). The solver only
+      ! validates and records it; the studies (pysph-fortran study) compute the metric.
+      entry('reference', 'metric', kind_string, '-', '', &
+            'error metric: L1 density error against the exact Riemann solution, period of the tip &
+            &displacement, final length / initial length along the impact axis, run-out of a &
+            &collapsed column / its initial width, final height at the wall / initial height', &
+            choices='riemann_l1|tip_period|length_ratio|runout_ratio|height_ratio', required=.true.), &
+      entry('reference', 'value', kind_real, 'metric', '0', &
+            'reference value of a scalar metric (the error is |measured / value - 1|); &
+            &not used by riemann_l1, whose reference is the exact solution', gt=0.0_dp), &
+      entry('reference', 'window', kind_real_vector, 'm', '', &
+            'riemann_l1: the interval x_min, x_max over which the L1 error is averaged'), &
+      entry('reference', 'source', kind_string, '-', '', 'where the reference comes from (free text)') &
     ]
   end function parameter_table
 
