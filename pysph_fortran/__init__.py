@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 
 from .errors import CaseError, PysphError, ResultsIOError, SimulationError
 from .case import Case, describe_parameters
-from .results import Results
+from .results import Results, write_xdmf
 from .simulation import Simulation, run
 
 __all__ = [
@@ -30,5 +30,6 @@ __all__ = [
     "SimulationError",
     "describe_parameters",
     "run",
+    "write_xdmf",
     "__version__",
 ]

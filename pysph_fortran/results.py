@@ -8,6 +8,10 @@ and wall-clock timings.
 
 Files of killed or failed runs are readable too: nothing here assumes the
 run completed.
+
+The solver also writes an XDMF sidecar ``<stem>.xmf`` beside each results
+file (ParaView opens it as a time series of particle sets); :func:`write_xdmf`
+writes the same sidecar for an existing file, e.g. one from an older version.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 from .case import REPEATED_GROUPS, SINGLE_GROUPS, Case
 from .errors import ResultsIOError, _text
 
-__all__ = ["Results", "WALL_PHASES"]
+__all__ = ["Results", "WALL_PHASES", "write_xdmf", "xdmf_path"]
 
 #: Wall-clock timing attributes of ``/run``, in pipeline order.
 WALL_PHASES = ("search", "density", "forces", "update", "output")
@@ -264,6 +268,23 @@ class Results:
                 lines.append(f"  {'total':<10s}{total:10.3f} s")
         return "\n".join(lines)
 
+    @property
+    def xdmf_path(self) -> Path:
+        """The XDMF sidecar's path (see :func:`xdmf_path`); it may not exist for old files."""
+        return xdmf_path(self.path)
+
+    def xdmf_text(self) -> str:
+        """The XDMF sidecar describing this file's whole frames, as the solver writes it."""
+        data_file = _xml_text(self.path.name)
+        lines = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "  <Domain>",
+                 '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">']
+        for k, name in enumerate(self._frames):
+            group = self._file[name]
+            fields = {n: group[n] for n in group if isinstance(group[n], h5py.Dataset)}
+            lines += _xdmf_grid(f"{data_file}:/{name}", name, self.times[k], fields)
+        lines += ["    </Grid>", "  </Domain>", "</Xdmf>"]
+        return "\n".join(lines) + "\n"
+
     # -- lifetime ----------------------------------------------------------
     def close(self) -> None:
         """Close the file (idempotent)."""
@@ -281,3 +302,80 @@ class Results:
         if self._file is None:
             return f"Results({os.fspath(self.path)!r}, closed)"
         return f"Results({os.fspath(self.path)!r}, frames={len(self)}, status={self.status!r})"
+
+
+# -- XDMF sidecar -----------------------------------------------------------
+# The same text as fortran/src/io/xdmf_writer.f90 writes (its header comment describes the
+# layout); tests/test_xdmf.py checks the two agree byte for byte.
+
+def xdmf_path(results_path) -> Path:
+    """``<stem>.xmf`` beside a results file, by the solver's rule: the last suffix of the name
+    (a dot neither first nor last) is replaced, else ``.xmf`` is appended; a results file named
+    ``*.xmf`` gets ``.xmf`` appended so the sidecar never overwrites it."""
+    path = Path(results_path)
+    name = path.name
+    dot = name.rfind(".")
+    sidecar = name[:dot] + ".xmf" if 0 < dot < len(name) - 1 else name + ".xmf"
+    return path.with_name(name + ".xmf" if sidecar == name else sidecar)
+
+
+def write_xdmf(results_path) -> Path:
+    """(Re)write the XDMF sidecar of an existing results file and return its path.
+
+    The text goes to a temporary file first and is renamed over the sidecar, so a reader
+    never sees half of it.
+    """
+    with Results(results_path) as results:
+        text = results.xdmf_text()
+        target = results.xdmf_path
+    temporary = target.with_name(target.name + ".tmp")
+    temporary.write_text(text)
+    os.replace(temporary, target)
+    return target
+
+
+def _xml_text(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _fortran_es(value: float) -> str:
+    """``value`` as Fortran's ``es24.16e3`` writes it (trimmed): 17 significant digits."""
+    mantissa, exponent = f"{value:.16E}".split("E")
+    return f"{mantissa}E{int(exponent):+04d}"
+
+
+def _xdmf_grid(prefix: str, name: str, time: float, fields: dict) -> list:
+    """One frame's Uniform grid; *fields* maps dataset names to datasets."""
+    n = next(iter(fields.values())).shape[0] if fields else 0
+
+    def item(field):
+        kind = 'NumberType="Int" Precision="4"' if fields[field].dtype.kind in "iu" else \
+            'NumberType="Float" Precision="8"'
+        return f'<DataItem Dimensions="{n}" {kind} Format="HDF">{prefix}/{field}</DataItem>'
+
+    dim = 3 if "z" in fields else 2 if "y" in fields else 1
+    lines = [f'      <Grid Name="{name}" GridType="Uniform">',
+             f'        <Time Value="{_fortran_es(float(time))}"/>',
+             f'        <Topology TopologyType="Polyvertex" NumberOfElements="{n}" NodesPerElement="1"/>']
+    if dim == 1:
+        lines += ['        <Geometry GeometryType="X_Y">', "          " + item("x"),
+                  f'          <DataItem ItemType="Function" Function="$0 - $0" Dimensions="{n}">',
+                  "            " + item("x"), "          </DataItem>"]
+    else:
+        axes = "xyz"[:dim]
+        lines.append(f'        <Geometry GeometryType="{"_".join(axes.upper())}">')
+        lines += ["          " + item(axis) for axis in axes]
+    lines.append("        </Geometry>")
+    for field in sorted(fields):
+        lines += [f'        <Attribute Name="{field}" AttributeType="Scalar" Center="Node">',
+                  "          " + item(field), "        </Attribute>"]
+    components = ["vx", "vy", "vz"][:dim]
+    if dim >= 2 and all(c in fields for c in components):
+        joined = ", ".join(f"${k}" for k in range(dim))
+        lines += ['        <Attribute Name="velocity" AttributeType="Vector" Center="Node">',
+                  f'          <DataItem ItemType="Function" Function="JOIN({joined})" '
+                  f'Dimensions="{n} {dim}">']
+        lines += ["            " + item(c) for c in components]
+        lines += ["          </DataItem>", "        </Attribute>"]
+    lines.append("      </Grid>")
+    return lines

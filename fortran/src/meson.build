@@ -30,6 +30,7 @@ srcs += files(
   'forces/forces.f90',
   'integrate/leapfrog.f90',
   'integrate/time_step.f90',
+  'io/xdmf_writer.f90',
   'io/h5part_writer.f90',
   'solver/simulation.f90',
 )

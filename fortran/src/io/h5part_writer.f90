@@ -2,7 +2,8 @@
 !> `Step#<k>` per frame with attribute `TimeValue` and 1-D datasets per field, in particle-id
 !> order; `/case` holds the case text and every resolved parameter as attributes; `/run` holds
 !> the code version, status and timings. The file is flushed after every frame, so a run that
-!> is killed loses at most the frame being written.
+!> is killed loses at most the frame being written. Each flushed frame is also added to the
+!> XDMF sidecar `<stem>.xmf` (module xdmf_writer), which ParaView opens as a time series.
 module h5part_writer
   use hdf5
   use kinds, only: dp
@@ -10,6 +11,7 @@ module h5part_writer
   use strings, only: to_text
   use case_type, only: case_t
   use parameters, only: kind_string
+  use xdmf_writer, only: xdmf_sidecar_t, xdmf_start, xdmf_add_frame
   implicit none
   private
   public :: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, h5part_close
@@ -21,6 +23,7 @@ module h5part_writer
     integer :: frames = 0
     logical :: is_open = .false.
     character(len=:), allocatable :: path
+    type(xdmf_sidecar_t) :: sidecar
   end type h5part_file_t
 
   !> What /run records.
@@ -84,6 +87,7 @@ contains
       call fatal_error(error, status_io_error, "cannot write the case record to '" // path // "'")
       return
     end if
+    call xdmf_start(file%sidecar, path, error)
   end subroutine h5part_create
 
   logical function is_whole(value)
@@ -144,6 +148,8 @@ contains
       return
     end if
     file%frames = file%frames + 1
+    ! only now, with the frame flushed, may the sidecar point readers at it
+    call xdmf_add_frame(file%sidecar, time, size(real_fields, 1), real_names, int_names, error)
   end subroutine h5part_write_frame
 
   !> (Re)write the /run record and flush.
