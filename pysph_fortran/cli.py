@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -20,6 +21,28 @@ __all__ = ["main", "build_parser"]
 PROG = "pysph-fortran"
 
 _EXIT_CODES = ((CaseError, 2), (SimulationError, 3), (ResultsIOError, 4), (PysphError, 1))
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
+
+
+def _frame_indices(text: str) -> list:
+    """An argparse type: comma-separated frame indices, e.g. ``0,5,-1``."""
+    try:
+        frames = [int(item) for item in text.split(",") if item.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a comma-separated list of frame indices: {text!r}") from None
+    if not frames:
+        raise argparse.ArgumentTypeError("no frame indices given")
+    return frames
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,24 +86,51 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("results", metavar="RESULTS.h5", type=Path, help="results file")
 
     plot = commands.add_parser(
-        "plot", help="plot one frame of a results file",
+        "plot", help="plot frames of a results file, tracer layers or an animation",
         description="Plot one frame: 1-D cases as density, velocity, pressure and "
         "internal energy against x; 2-D/3-D cases as particle positions "
-        "coloured by a field.",
+        "coloured by a field, with a colour bar in SI units and wall particles "
+        "in faint grey (axisymmetric cases in (r, z), 3-D as the x-z side view).  "
+        "--frames draws a row of snapshots on one colour scale, --tracers colours "
+        "the material by layers of the initial fill, --animate writes a movie.",
     )
     plot.add_argument("results", metavar="RESULTS.h5", type=Path, help="results file")
     plot.add_argument(
         "-o", "--output", metavar="PNG", type=Path,
         help="image to write; the suffix selects the format "
-        "(default: RESULTS with suffix .png)",
+        "(default: RESULTS with suffix .png; with --animate no image unless -o is given)",
     )
-    plot.add_argument(
+    which = plot.add_mutually_exclusive_group()
+    which.add_argument(
         "--frame", metavar="K", type=int, default=-1,
         help="frame index, negative counts from the end (default: -1, the last frame)",
     )
+    which.add_argument(
+        "--frames", metavar="K1,K2,...", type=_frame_indices,
+        help="several frames side by side sharing one colour scale (1-D: overlaid)",
+    )
     plot.add_argument(
         "--field", metavar="NAME", default="rho",
-        help="colour field for 2-D/3-D plots, e.g. rho, p, e, vx, speed (default: rho)",
+        help="colour field for 2-D/3-D plots, e.g. rho, p, e, vx, speed, von_mises "
+        "(default: rho)",
+    )
+    plot.add_argument(
+        "--tracers", metavar="N", type=_positive_int,
+        help="colour the material by N tracer layers instead of a field: equal-height "
+        "bands of frame 0 (height y in 2-D, z in 3-D), followed by particle id",
+    )
+    plot.add_argument(
+        "--animate", metavar="OUT.mp4|OUT.gif", type=Path,
+        help="write an animation of the frames with one colour scale; mp4 needs ffmpeg "
+        "on PATH, without it a GIF is written beside OUT.mp4 instead (with a note)",
+    )
+    plot.add_argument(
+        "--fps", metavar="N", type=_positive_int, default=10,
+        help="animation frames per second (default: 10)",
+    )
+    plot.add_argument(
+        "--every", metavar="N", type=_positive_int, default=1,
+        help="animate every N-th frame only (default: 1, all frames)",
     )
     plot.add_argument(
         "--no-exact", action="store_true",
@@ -97,21 +147,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _plot(results_path: Path, image: Path, frame: int, field: str, exact: bool) -> None:
+def _plot(results_path: Path, image: Path, frame: int, field: str, exact: bool,
+          frames=None, tracers=None) -> None:
     """Plot a results file, overlaying the Riemann solution when it applies."""
-    from .plot import plot_results, shock_tube_exact
+    from .plot import plot_results, plot_tracers
     from .results import Results
 
     with Results(results_path) as results:
-        solution = shock_tube_exact(results.case) if exact and results.dimension == 1 else None
-        try:
-            plot_results(results, image, frame=frame, field=field, exact=solution)
-        except ImportError as exc:
-            if solution is None:
-                raise
-            print(f"{PROG}: warning: no exact solution ({exc})", file=sys.stderr)
-            plot_results(results, image, frame=frame, field=field)
+        chosen = [frame] if frames is None else frames
+        if tracers is not None:
+            plot_tracers(results, image, layers=tracers, frames=chosen)
+        else:
+            solution = _exact_solution(results, exact)
+            try:
+                plot_results(results, image, field=field, exact=solution, frames=chosen)
+            except ImportError as exc:
+                if solution is None:
+                    raise
+                print(f"{PROG}: warning: no exact solution ({exc})", file=sys.stderr)
+                plot_results(results, image, field=field, frames=chosen)
     print(f"plot written to {image}")
+
+
+def _exact_solution(results, wanted: bool):
+    """The exact Riemann solution of a 1-D shock-tube case, else None."""
+    from .plot import shock_tube_exact
+
+    return shock_tube_exact(results.case) if wanted and results.dimension == 1 else None
+
+
+def _animate(args) -> None:
+    """Write the animation asked for with --animate, saying so if it became a GIF."""
+    from .plot import animate_results
+    from .results import Results
+
+    with Results(args.results) as results:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # the ffmpeg fallback is reported below instead
+            written = animate_results(results, args.animate, field=args.field, fps=args.fps,
+                                      every=args.every, tracers=args.tracers,
+                                      exact=_exact_solution(results, not args.no_exact))
+    if written != args.animate:
+        print(f"{PROG}: note: ffmpeg is not on PATH, so a GIF was written instead of "
+              f"{args.animate}", file=sys.stderr)
+    print(f"animation written to {written}")
 
 
 def _cmd_run(args) -> int:
@@ -140,9 +219,28 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    image = args.output or args.results.with_suffix(".png")
-    _plot(args.results, image, frame=args.frame, field=args.field, exact=not args.no_exact)
+    _check_field(args.results, args.field)
+    try:
+        if args.animate:
+            _animate(args)
+        if args.output or not args.animate:
+            image = args.output or args.results.with_suffix(".png")
+            _plot(args.results, image, frame=args.frame, field=args.field,
+                  exact=not args.no_exact, frames=args.frames, tracers=args.tracers)
+    except ValueError as exc:   # e.g. fewer particle rows than tracer layers, a bad suffix
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
     return 0
+
+
+def _check_field(results_path: Path, field: str) -> None:
+    """Fail early (KeyError, exit 2) on a field the results file does not have."""
+    from .plot import check_field
+    from .results import Results
+
+    with Results(results_path) as results:
+        if results.dimension > 1:
+            check_field(results, field)
 
 
 def _cmd_describe(args) -> int:
