@@ -342,7 +342,7 @@ def _progress_printer(stream):
 
 
 def accuracy_speed(case_paths, out_dir, levels=None, at: float = 1.0, families=None, workers=None,
-                   stream=sys.stderr, timeout=None) -> dict:
+                   stream="stderr", timeout=None) -> dict:
     """Run the accuracy-speed study of one or more cases; write ``accuracy_speed.json`` and
     ``accuracy_speed.png`` into ``out_dir`` and return the table."""
     out_dir = Path(out_dir)
@@ -353,6 +353,7 @@ def accuracy_speed(case_paths, out_dir, levels=None, at: float = 1.0, families=N
         from .metrics import reference_of
         reference_of(case)  # fail before running anything
         variants += accuracy_speed_variants(path, levels=levels, at=at, families=families)
+    stream = sys.stderr if stream == "stderr" else stream   # looked up now: pytest swaps sys.stderr
     printer = _progress_printer(stream) if stream is not None else None
     records = run_study(variants, out_dir, workers=workers, progress=printer, timeout=timeout,
                         evaluate=_evaluate_accuracy)
@@ -514,7 +515,7 @@ def _evaluate_stability(record: dict, results_path: Path) -> None:
     record.update(verdict)
 
 
-def stability(case_paths, out_dir, t_end=None, workers=None, stream=sys.stderr, timeout=None) -> dict:
+def stability(case_paths, out_dir, t_end=None, workers=None, stream="stderr", timeout=None) -> dict:
     """Run the stability study of one or more cases; write ``stability.json`` and
     ``stability.png`` into ``out_dir`` and return the map."""
     out_dir = Path(out_dir)
@@ -522,6 +523,8 @@ def stability(case_paths, out_dir, t_end=None, workers=None, stream=sys.stderr, 
     variants = []
     for path in case_paths:
         variants += stability_variants(path, t_end=t_end)
+
+    stream = sys.stderr if stream == "stderr" else stream
 
     def show(k, n, record):
         when = f" at t = {record['time']:.4g} s" if record.get("time") is not None and record["outcome"] == "failed" else ""

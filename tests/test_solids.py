@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import pysph_fortran as pf
+from pysph_fortran import failures
 from conftest import CASES
 
 G, K, YIELD, RHO0 = 79.2e9, 171.7e9, 500.0e6, 7850.0
@@ -155,6 +156,8 @@ def test_rubber_rings_bounce_and_stay_whole(api, tmp_path):
     last = results.frame(-1)
     left = np.arange(len(last["x"])) < len(last["x"]) // 2
     assert last["vx"][left].mean() < -100.0 and last["vx"][~left].mean() > 100.0   # rebounded
+    # the stability study's detectors (pysph_fortran.failures) agree: stable
+    assert failures.classify(results)["outcome"] == "stable"
 
 
 def test_without_artificial_stress_the_rings_fragment(api, tmp_path):
@@ -163,6 +166,9 @@ def test_without_artificial_stress_the_rings_fragment(api, tmp_path):
     pieces_left, pieces_right, isolated = ring_components(api, results)
     print(f"without artificial stress: {pieces_left} + {pieces_right} pieces, {isolated} isolated particles")
     assert pieces_left > 1 or pieces_right > 1 or isolated > 0
+    verdict = failures.classify(results)          # what the stability study reports for it
+    assert verdict["outcome"] == "failed" and verdict["reason"] == "fragmentation", verdict
+    assert 0.0 < verdict["time"] <= 1.6e-4
 
 
 def test_solid_fields_in_the_state_and_the_frames(tmp_path):

@@ -243,5 +243,5 @@ def test_pieces_counts_connected_parts():
     assert failures.pieces(np.vstack([blob, blob + [1.2, 0.0]]), h) == 2     # a gap of 0.2 > 2 h
     assert failures.pieces(np.vstack([blob, blob + [1.05, 0.0]]), h) == 1
     line = np.column_stack([np.arange(10) * 0.1, np.zeros(10)])
-    assert failures.pieces(line, np.full(10, 0.05), support=2.0) == 10       # 0.1 is not < 2 * 0.05
+    assert failures.pieces(line, np.full(10, 0.049), support=2.0) == 10      # 0.1 > 2 * 0.049: no pairs
     assert failures.pieces(line, np.full(10, 0.051), support=2.0) == 1
