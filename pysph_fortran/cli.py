@@ -180,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--t-end", metavar="T", type=float,
         help="end each run at this time (default: the case's own end time)",
     )
+    stab.add_argument(
+        "--spacing-factor", metavar="F", type=float, default=1.0,
+        help="run the sweep on the case with its particle spacing times F (e.g. 2: coarser and "
+        "faster; default 1, the case as shipped)",
+    )
     for sub in (accuracy, stab):
         sub.add_argument("-o", "--output", metavar="OUT", type=Path, default=Path("study"),
                          help="folder for the runs, the JSON table and the chart (default: ./study)")
@@ -301,9 +306,11 @@ def _cmd_study(args) -> int:
         print(f"{len(table['variants'])} variants; Pareto front: {', '.join(table['pareto']) or 'none'}")
         print(f"table {args.output / 'accuracy_speed.json'}, chart {args.output / 'accuracy_speed.png'}")
     else:
+        if not args.spacing_factor > 0.0:
+            raise CaseError(f"--spacing-factor {args.spacing_factor}: must be positive")
         table = study.stability(args.cases, args.output, t_end=args.t_end, workers=args.workers,
-                                timeout=args.time_limit)
-        failed = [r["name"] for r in table["runs"] if r["outcome"] != "stable"]
+                                timeout=args.time_limit, spacing_factor=args.spacing_factor)
+        failed = [r["name"] for r in table["runs"] if r["outcome"] == "failed"]
         print(f"{len(table['runs'])} runs, {len(failed)} failed: {', '.join(failed) or 'none'}")
         print(f"map {args.output / 'stability.json'}, figure {args.output / 'stability.png'}")
     return 0

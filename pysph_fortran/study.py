@@ -146,10 +146,12 @@ def _level_name(factor: float) -> str:
     return "base" if factor == 1.0 else f"dx{factor:g}"
 
 
-def accuracy_speed_variants(case_path, levels=None, at: float = 1.0, families=None) -> list:
+def accuracy_speed_variants(case_path, levels=None, at: float = 1.0, families=None, scratch=None) -> list:
     """The variants of one case: resolution levels (spacing factors ``levels``); and at spacing
     factor ``at`` every other kernel, the other density form and the other searches.
-    ``families`` limits them to some of ``resolution``, ``kernel``, ``density``, ``search``."""
+    ``families`` limits them to some of ``resolution``, ``kernel``, ``density``, ``search``.
+    Refined particle files are written under ``scratch`` (default: a temporary folder); a study
+    passes a folder of its own so that the cases, and so the records, are the same next time."""
     case_path = Path(case_path)
     case_dir = case_path.resolve().parent
     base = _absolute_files(Case.from_file(case_path), case_dir)
@@ -157,10 +159,10 @@ def accuracy_speed_variants(case_path, levels=None, at: float = 1.0, families=No
     levels = tuple(levels or DEFAULT_LEVELS[int(base.dimension)])
     families = set(families or ("resolution", "kernel", "density", "search"))
     out = []
-    scratch = Path(os.environ.get("TMPDIR", "/tmp"))
+    scratch = Path(scratch) if scratch is not None else Path(os.environ.get("TMPDIR", "/tmp")) / f"pysph_study_{os.getpid()}"
 
     def refined(factor, tag):
-        return refine(base, factor, case_dir, scratch / f"pysph_study_{os.getpid()}_{name}_{tag}")
+        return refine(base, factor, case_dir, scratch / name / tag)
 
     if "resolution" in families:
         for factor in levels:
@@ -306,7 +308,8 @@ def pareto_front(records) -> list:
                     key=lambda r: (r["wall_seconds"], r["error"]))
     front, best = [], math.inf
     for record in usable:
-        if record["error"] < best:
+        # a run counts as better only beyond round-off (the searches give the same result to it)
+        if record["error"] < best * (1.0 - 1e-9):
             front.append(record["name"])
             best = record["error"]
     return front
@@ -345,14 +348,15 @@ def accuracy_speed(case_paths, out_dir, levels=None, at: float = 1.0, families=N
                    stream="stderr", timeout=None) -> dict:
     """Run the accuracy-speed study of one or more cases; write ``accuracy_speed.json`` and
     ``accuracy_speed.png`` into ``out_dir`` and return the table."""
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()   # absolute: the refined cases name their particle files by it
     out_dir.mkdir(parents=True, exist_ok=True)
     variants = []
     for path in case_paths:
         case = Case.from_file(path)
         from .metrics import reference_of
         reference_of(case)  # fail before running anything
-        variants += accuracy_speed_variants(path, levels=levels, at=at, families=families)
+        variants += accuracy_speed_variants(path, levels=levels, at=at, families=families,
+                                            scratch=out_dir / "particle_files")
     stream = sys.stderr if stream == "stderr" else stream   # looked up now: pytest swaps sys.stderr
     printer = _progress_printer(stream) if stream is not None else None
     records = run_study(variants, out_dir, workers=workers, progress=printer, timeout=timeout,
@@ -386,6 +390,7 @@ def plot_accuracy_speed(table: dict, image) -> None:
     FigureCanvasAgg(figure)
     ax = figure.add_subplot()
     front = set(table.get("pareto", []))
+    placed = []   # label anchors in log coordinates, to stack labels of points that coincide
     for record in records:
         if record.get("error") is None or not record.get("wall_seconds"):
             continue
@@ -395,7 +400,11 @@ def plot_accuracy_speed(table: dict, image) -> None:
                    color=_FAMILY_COLOURS.get(record["family"], "grey"),
                    edgecolors="black" if record["name"] in front else "none", zorder=3)
         tag = record["label"] if len(cases) == 1 else f"{record['case']}: {record['label']}"
-        ax.annotate(tag, (record["wall_seconds"], error), textcoords="offset points", xytext=(4, 3), fontsize=7)
+        anchor = (math.log10(record["wall_seconds"]), math.log10(error))
+        stack = sum(1 for a in placed if abs(a[0] - anchor[0]) < 0.08 and abs(a[1] - anchor[1]) < 0.03)
+        placed.append(anchor)
+        ax.annotate(tag, (record["wall_seconds"], error), textcoords="offset points", xytext=(4, 3 - 9 * stack),
+                    fontsize=7)
     points = sorted((r["wall_seconds"], max(r["error"], 1e-6)) for r in records if r["name"] in front)
     if points:
         xs, ys = zip(*points)
@@ -415,7 +424,11 @@ def plot_accuracy_speed(table: dict, image) -> None:
     missing = [f"{r['name']}: {r.get('status')}" for r in records if r.get("error") is None]
     ax.set_title("accuracy against speed: " + ", ".join(cases), fontsize=10)
     if missing:
-        figure.text(0.01, 0.005, "not on the chart: " + "; ".join(missing)[:400], fontsize=6, va="bottom")
+        import textwrap
+
+        note = "not on the chart:\n" + "\n".join(textwrap.shorten(m, 110) for m in missing)
+        ax.text(0.01, 0.01, note, transform=ax.transAxes, fontsize=6, va="bottom", ha="left",
+                bbox=dict(facecolor="white", alpha=0.8, edgecolor="none"))
     figure.savefig(image, dpi=120)
 
 
@@ -446,13 +459,17 @@ def _first_time_step(case: Case) -> float:
     return dt
 
 
-def stability_variants(case_path, t_end: float | None = None) -> list:
+def stability_variants(case_path, t_end: float | None = None, spacing_factor: float = 1.0, scratch=None) -> list:
     """The case as shipped, then the settings where SPH is known to fail: a fixed time step at
     Courant numbers past the limit, smoothing lengths too small and too large, artificial
-    stress off (where the case has it), summation density (where the case uses continuity)."""
+    stress off (where the case has it), the axis mirror off (axisymmetric cases), tension
+    cracking off (Drucker-Prager), summation density (where the case uses continuity)."""
     case_path = Path(case_path)
     base = _absolute_files(Case.from_file(case_path), case_path.resolve().parent)
     name = base.name or case_path.stem
+    if spacing_factor != 1.0:   # e.g. a coarser lattice, so that the sweep runs in minutes
+        scratch = Path(scratch) if scratch is not None else Path(os.environ.get("TMPDIR", "/tmp")) / f"pysph_study_{os.getpid()}"
+        base = refine(base, spacing_factor, case_path.resolve().parent, scratch / name / f"dx{spacing_factor:g}")
     if t_end is not None:
         if int(base.run.get("n_steps") or 0) > 0 and float(base.run.get("dt") or 0.0) > 0.0:
             base.run["n_steps"] = max(1, int(round(t_end / float(base.run["dt"]))))
@@ -488,6 +505,18 @@ def stability_variants(case_path, t_end: float | None = None) -> list:
         case.sph["artificial_stress"] = 0.0
         out.append(Variant(f"{name}/no artificial stress", "tensile instability", "artificial stress off",
                            case, name, {"artificial_stress": 0.0}))
+    if str(base.run.get("geometry", "cartesian")) == "axisymmetric":
+        case = base.copy()
+        case.run["axis_mirror"] = False
+        out.append(Variant(f"{name}/axis mirror off", "symmetry axis", "axis mirror off", case, name,
+                           {"axis_mirror": False}))
+    if any(str(m.get("model")) == "drucker_prager" for m in base.materials):
+        case = base.copy()
+        for material in case.materials:
+            if str(material.get("model")) == "drucker_prager":
+                material["tension_cracking"] = False
+        out.append(Variant(f"{name}/no tension cracking", "tension", "tension cracking off", case, name,
+                           {"tension_cracking": False}))
     if base.sph.get("density") == "continuity":
         case = base.copy()
         case.sph["density"] = "summation"
@@ -515,14 +544,16 @@ def _evaluate_stability(record: dict, results_path: Path) -> None:
     record.update(verdict)
 
 
-def stability(case_paths, out_dir, t_end=None, workers=None, stream="stderr", timeout=None) -> dict:
+def stability(case_paths, out_dir, t_end=None, workers=None, stream="stderr", timeout=None,
+              spacing_factor: float = 1.0) -> dict:
     """Run the stability study of one or more cases; write ``stability.json`` and
     ``stability.png`` into ``out_dir`` and return the map."""
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()   # absolute: the refined cases name their particle files by it
     out_dir.mkdir(parents=True, exist_ok=True)
     variants = []
     for path in case_paths:
-        variants += stability_variants(path, t_end=t_end)
+        variants += stability_variants(path, t_end=t_end, spacing_factor=spacing_factor,
+                                       scratch=out_dir / "particle_files")
 
     stream = sys.stderr if stream == "stderr" else stream
 
@@ -533,7 +564,8 @@ def stability(case_paths, out_dir, t_end=None, workers=None, stream="stderr", ti
 
     records = run_study(variants, out_dir, workers=workers, progress=show if stream is not None else None,
                         timeout=timeout, evaluate=_evaluate_stability)
-    table = {"study": "stability", "cases": [str(p) for p in case_paths],
+    table = {"study": "stability", "cases": [str(p) for p in case_paths], "spacing_factor": spacing_factor,
+             "t_end": t_end,
              "runs": [_public(r) for r in records]}
     (out_dir / "stability.json").write_text(json.dumps(table, indent=1) + "\n")
     plot_stability(table, out_dir / "stability.png")

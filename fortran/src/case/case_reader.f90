@@ -118,7 +118,7 @@ contains
       call read_wall(context, table, case, case%walls(m), error)
       if (allocated(error)) return
     end do
-    if (case%run%axisymmetric) then
+    if (case%run%axisymmetric .and. case%run%axis_mirror) then
       ! The axis r = 0 is a symmetry plane: every particle near it sees the mirrored rings
       ! (ghost reflection across the axis; v_r and sigma_rz change sign, the rest is even).
       block
@@ -161,6 +161,14 @@ contains
       call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'geometry')) // &
         "&run: geometry = 'axisymmetric' needs dimension = 2 (coordinates r, z); dimension is " // &
         to_text(case%run%dimension))
+      return
+    end if
+    if (case%run%axisymmetric) then
+      call get_logical(context, table, 'axis_mirror', case%run%axis_mirror, case, error)
+      if (allocated(error)) return
+    else if (given(context, 'axis_mirror')) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'axis_mirror')) // &
+        "&run: axis_mirror is used only with geometry = 'axisymmetric'")
       return
     end if
     call get_real(context, table, 't_end', case%run%t_end, case, error)
@@ -327,7 +335,7 @@ contains
     case ('drucker_prager')
       material%model = model_drucker_prager
       call only_parameters(context, "model '" // model // "'", [elastic, [character(len=24) :: 'friction_angle', &
-        'cohesion', 'dilatancy_angle', 'dp_alpha', 'dp_k', 'separation_density']], error)
+        'cohesion', 'dilatancy_angle', 'dp_alpha', 'dp_k', 'separation_density', 'tension_cracking']], error)
     case ('krieg')
       material%model = model_krieg
       call only_parameters(context, "model '" // model // "'", [elastic, [character(len=24) :: 'yield_a0', &
@@ -347,6 +355,8 @@ contains
       call get_real(context, table, 'yield_stress', material%yield_stress, case, error)
     case (model_drucker_prager)
       call read_drucker_prager(context, table, case, material, error)
+      if (.not. allocated(error)) call get_logical(context, table, 'tension_cracking', material%tension_cracking, &
+        case, error)
     case (model_krieg)
       call read_krieg(context, table, case, material, error)
     end select

@@ -34,6 +34,7 @@ module case_type
     logical :: allow_unstable = .false.
     real(dp) :: gravity(3) = 0.0_dp
     logical :: axisymmetric = .false.   !< (r, z) rings; x(1) = r >= 0
+    logical :: axis_mirror = .true.     !< axisymmetric: ghost rings mirrored across the axis
     real(dp) :: damping = 0.0_dp        !< 1/s, until damping_time (0 = always)
     real(dp) :: damping_time = 0.0_dp
     logical :: has_domain = .false.
@@ -74,6 +75,7 @@ module case_type
     real(dp), allocatable :: loading_strain(:), loading_pressure(:)
     real(dp) :: pressure_cutoff = 0.0_dp
     real(dp) :: separation_density = 0.0_dp   !< granular: below it no stress (lost contact)
+    logical :: tension_cracking = .true.      !< drucker_prager: past the apex, back to the apex
   end type material_settings_t
 
   !> A rigid frictionless plane: particles see their mirror images across it.

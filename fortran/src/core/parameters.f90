@@ -79,6 +79,9 @@ contains
       entry('run', 'geometry', kind_string, '-', 'cartesian', &
             'coordinate system; axisymmetric: 2D (r, z) with x = r >= 0, each particle a ring (continuity density)', &
             choices='cartesian|axisymmetric'), &
+      entry('run', 'axis_mirror', kind_logical, '-', '.true.', &
+            'axisymmetric: the axis r = 0 is a symmetry plane with mirrored ghost rings; .false. leaves &
+            &the kernel cut off at the axis, which is known to fail (for stability studies)'), &
       entry('run', 't_end', kind_real, 's', '0', 'end time; 0 = limited by n_steps only', ge=0.0_dp), &
       entry('run', 'n_steps', kind_integer, '-', '0', 'number of time steps; 0 = limited by t_end only', &
             ge=0.0_dp), &
@@ -173,6 +176,10 @@ contains
       entry('material', 'dilatancy_angle', kind_real, 'deg', '0', &
             'drucker_prager: dilatancy angle psi (plastic potential; 0 = no plastic volume change)', &
             ge=0.0_dp, lt=90.0_dp), &
+      entry('material', 'tension_cracking', kind_logical, '-', '.true.', &
+            'drucker_prager: a state past the apex of the cone cracks (pressure back to the apex, no &
+            &deviator; Bui et al. 2008); .false. keeps its tension and only zeroes the deviator, which &
+            &is known to fail (for stability studies)'), &
       entry('material', 'dp_alpha', kind_real, '-', '', &
             'drucker_prager: alpha of f = sqrt(J2) + alpha I1 - k, given directly (with dp_k)', ge=0.0_dp), &
       entry('material', 'dp_k', kind_real, 'Pa', '', 'drucker_prager: k, given directly (with dp_alpha)', &

@@ -39,14 +39,28 @@ contains
   end subroutine plane_strain_constants
 
   !> Return (p, s) to the yield cone; eps_v^p and the equivalent plastic strain are updated.
+  !> Without `cracking` (default .true.) a state past the apex keeps its pressure, tension
+  !> included, and loses only its deviator: the treatment Bui et al. (2008) replace, kept for
+  !> stability studies.
   pure subroutine drucker_prager_return(bulk_modulus, shear_modulus, alpha, k, alpha_psi, p, s, &
-      plastic_volume, plastic_strain)
+      plastic_volume, plastic_strain, cracking)
     real(dp), intent(in) :: bulk_modulus, shear_modulus, alpha, k, alpha_psi
     real(dp), intent(inout) :: p, s(6), plastic_volume, plastic_strain
+    logical, intent(in), optional :: cracking
     real(dp) :: q, f, d_lambda, q_new, p_trial, p_apex
+    logical :: cracks
 
+    cracks = .true.
+    if (present(cracking)) cracks = cracking
     p_trial = p
     q = sqrt(max(second_invariant(s), 0.0_dp))
+    if (.not. cracks .and. alpha > 0.0_dp) then
+      if (p < -k / (3.0_dp * alpha)) then
+        plastic_strain = plastic_strain + q / (sqrt(3.0_dp) * shear_modulus)
+        s = 0.0_dp
+        return
+      end if
+    end if
     if (alpha > 0.0_dp) then
       p_apex = -k / (3.0_dp * alpha)
       if (p < p_apex) then

@@ -129,7 +129,7 @@ contains
           if (mat%model == model_drucker_prager) then
             pressure = mat%bulk_modulus * (eps_v - history)
             call drucker_prager_return(mat%bulk_modulus, mat%shear_modulus, mat%dp_alpha, mat%dp_k, &
-              mat%dp_alpha_psi, pressure, s, history, strain)
+              mat%dp_alpha_psi, pressure, s, history, strain, mat%tension_cracking)
           else
             call krieg_pressure(mat%bulk_modulus, mat%loading_strain, mat%loading_pressure, eps_v, history, pressure)
             trial = von_mises_stress(s)
