@@ -200,3 +200,22 @@ def test_axisymmetric_input_is_checked(tmp_path):
                                                                                     "density = 'summation'"))
     with pytest.raises(CaseError, match="needs density = 'continuity'"):
         Simulation(case)
+
+
+def test_without_the_axis_mirror_the_imploding_cylinder_fails_detectably(tmp_path):
+    """The known-bad setting of the stability study (&run axis_mirror = .false.): the kernel is
+    cut off at the axis, nothing holds the rings at r > 0, and the run must stop with a failure
+    (or be classified as one), never pass silently."""
+    from pysph_fortran import failures
+
+    results = run(rings_case(tmp_path, name="open_axis", velocity="-20.0, 0.0", n_steps=400,
+                             extra_run="  output_interval = 1.0e-4\n  axis_mirror = .false."), out=tmp_path / "a.h5")
+    verdict = failures.classify(results)
+    assert verdict["outcome"] == "failed", verdict
+
+
+def test_axis_mirror_belongs_to_axisymmetric_cases(tmp_path):
+    case = rings_case(tmp_path, extra_run="  axis_mirror = .false.")
+    case.write_text(case.read_text().replace("  geometry = 'axisymmetric'\n", ""))
+    with pytest.raises(CaseError, match="axis_mirror is used only with geometry = 'axisymmetric'"):
+        Simulation(case)

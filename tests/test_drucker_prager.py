@@ -17,9 +17,10 @@ def plane_strain(angle_degrees, cohesion=0.0):
     return t / root, 3 * cohesion / root
 
 
-def drive(api, gradients, dt, alpha, k, alpha_psi=0.0):
+def drive(api, gradients, dt, alpha, k, alpha_psi=0.0, cracking=True):
     gradients = np.asfortranarray(np.stack(gradients, axis=-1))
-    stress, p, strain, volume, status = api.api_drucker_prager_point(G, K, alpha, k, alpha_psi, dt, gradients)
+    stress, p, strain, volume, status = api.api_drucker_prager_point(G, K, alpha, k, alpha_psi, dt, gradients,
+                                                                     int(cracking))
     assert status == 0
     return stress.T, p, strain, volume
 
@@ -82,6 +83,18 @@ def test_tension_cracking_without_cohesion(api):
     stretch = np.diag([1.0, 0.0, 0.0])
     stress, p, _, _ = drive(api, [stretch] * 200, 1.0e-6, alpha, k)
     assert np.all(p == 0.0)
+    assert np.all(stress == 0.0)
+
+
+def test_without_tension_cracking_the_sand_holds_tension(api):
+    """The known-bad setting of the stability study (tension_cracking = .false.): past the apex
+    the deviator goes, but the tension stays and grows with the stretch, p = -K eps."""
+    alpha, k = plane_strain(19.8)
+    stretch = np.diag([1.0, 0.0, 0.0])
+    dt = 1.0e-6
+    stress, p, _, _ = drive(api, [stretch] * 200, dt, alpha, k, cracking=False)
+    steps = np.arange(1, 201)
+    assert np.allclose(p, -K * np.log1p(0.0) - K * steps * dt, rtol=1e-6)   # eps_v = -tr(L) t
     assert np.all(stress == 0.0)
 
 

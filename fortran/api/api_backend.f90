@@ -473,9 +473,10 @@ contains
   !> the deviator by the Jaumann rate with G, eps_v from -tr(L), p = K (eps_v - eps_v^p), then
   !> the return mapping (drucker_prager module). Tension positive stress = s - p I.
   subroutine backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
-      velocity_gradients, stress, pressure, plastic_strain, plastic_volume, status)
+      velocity_gradients, tension_cracking, stress, pressure, plastic_strain, plastic_volume, status)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
     real(dp), intent(in) :: velocity_gradients(:, :, :)
+    logical, intent(in) :: tension_cracking
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:), plastic_volume(:)
     integer, intent(out) :: status
     real(dp) :: s(6), eps_v, eps_p, p, strain
@@ -495,7 +496,8 @@ contains
       eps_v = eps_v - dt * (velocity_gradients(1, 1, step) + velocity_gradients(2, 2, step) + &
         velocity_gradients(3, 3, step))
       p = bulk_modulus * (eps_v - eps_p)
-      call drucker_prager_return(bulk_modulus, shear_modulus, alpha, k, alpha_psi, p, s, eps_p, strain)
+      call drucker_prager_return(bulk_modulus, shear_modulus, alpha, k, alpha_psi, p, s, eps_p, strain, &
+        tension_cracking)
       stress(:, step) = s
       pressure(step) = p
       plastic_strain(step) = strain

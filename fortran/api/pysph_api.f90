@@ -203,15 +203,17 @@ contains
 
   !> One Drucker-Prager material point along velocity gradients L(:, :, k), k = 1..n: deviatoric
   !> stress, pressure, equivalent plastic strain and plastic volumetric strain after each step.
+  !> tension_cracking: 1 (the case default) returns a state past the apex to it; 0 keeps its
+  !> tension and zeroes only the deviator (the known-bad setting of the stability study).
   subroutine api_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, n, &
-      velocity_gradients, stress, pressure, plastic_strain, plastic_volume, status)
+      velocity_gradients, tension_cracking, stress, pressure, plastic_strain, plastic_volume, status)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
-    integer, intent(in) :: n
+    integer, intent(in) :: n, tension_cracking
     real(dp), intent(in) :: velocity_gradients(3, 3, n)
     real(dp), intent(out) :: stress(6, n), pressure(n), plastic_strain(n), plastic_volume(n)
     integer, intent(out) :: status
     call backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
-      velocity_gradients, stress, pressure, plastic_strain, plastic_volume, status)
+      velocity_gradients, tension_cracking /= 0, stress, pressure, plastic_strain, plastic_volume, status)
   end subroutine api_drucker_prager_point
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
