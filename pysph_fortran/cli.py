@@ -2,7 +2,7 @@
 
 Subcommands: ``run`` a case, ``info`` and ``plot`` a results file,
 ``study`` a family of variants of a case (accuracy against speed, stability),
-``describe`` the case parameters.  Exit status: 0 success, 1 other failure
+``advise`` on the leanest model form of a case and its cost, ``describe`` the case parameters.  Exit status: 0 success, 1 other failure
 (e.g. the compiled extension is missing), 2 bad case or usage, 3 the
 simulation failed, 4 a file could not be read or written.
 """
@@ -188,6 +188,17 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--time-limit", metavar="S", type=float,
                          help="stop any run after S wall seconds and record it as failed")
 
+    advise = commands.add_parser(
+        "advise", help="suggest the leanest model form of a case and estimate its run time",
+        description="Say which cheaper model form of CASE gives the same answer exactly (a "
+        "symmetry: 3D about an axis -> axisymmetric) or nearly (a long prism -> 2D plane strain, "
+        "a uniform strip -> 1D), estimate the run time of each form on 1 and 2 threads from the "
+        "cost model calibrated by the benchmarks, and warn about settings the case does not need.",
+    )
+    advise.add_argument("case", metavar="CASE", help="case file (Fortran namelist)")
+    advise.add_argument("--json", action="store_true",
+                        help="print the advice as a JSON object instead of text")
+
     describe = commands.add_parser(
         "describe", help="list the case parameters",
         description="Print every case-file parameter with its type, default and meaning.",
@@ -319,6 +330,19 @@ def _check_field(results_path: Path, field: str) -> None:
             check_field(results, field)
 
 
+def _cmd_advise(args) -> int:
+    import json
+
+    from .advise import advise, format_advice
+
+    advice = advise(args.case)   # a missing or bad case file raises CaseError: exit 2, as for run
+    if args.json:
+        print(json.dumps(advice, indent=1))
+    else:
+        sys.stdout.write(format_advice(advice))
+    return 0
+
+
 def _cmd_describe(args) -> int:
     from .case import describe_parameters
 
@@ -327,7 +351,7 @@ def _cmd_describe(args) -> int:
 
 
 _COMMANDS = {"run": _cmd_run, "info": _cmd_info, "plot": _cmd_plot, "study": _cmd_study,
-             "describe": _cmd_describe}
+             "advise": _cmd_advise, "describe": _cmd_describe}
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,6 @@
 py.install_sources(
   '__init__.py',
+  'advise.py',
   'case.py',
   'cli.py',
   'errors.py',
