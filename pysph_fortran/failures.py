@@ -7,8 +7,9 @@
     the solver reports.
 ``particles escaping``
     a material particle has moved farther from its start than the body could carry it: half the
-    diagonal of the initial bounding box, plus the fastest initial speed times t, plus
-    |g| t^2 / 2, plus two smoothing lengths.
+    diagonal of the initial bounding box, plus (the fastest initial speed + b c0) t with c0 the
+    largest initial sound speed, plus |g| t^2 / 2, plus two smoothing lengths; b = 2 / (gamma - 1)
+    for a gas (its front expands into vacuum at up to that many sound speeds), 2 for solids.
 ``energy growth``
     the total energy sum m (|v|^2 / 2 + e) - m g.x has grown by more than ``energy_bound``
     (default 10 %) of the energy in play: the initial kinetic and internal energy plus the
@@ -99,6 +100,17 @@ def _material_pieces(frame: dict, dim: int, support: float) -> int:
     return pieces(_vector(frame, "", dim)[real], frame["h"][real], support)
 
 
+def _expansion_factor(case) -> float:
+    """How many sound speeds a free front can reach: 2 / (gamma - 1) for a gas expanding into
+    vacuum (the largest over the case's gases), 2 for solids and granular material."""
+    factor = 2.0
+    for material in (case.materials if case is not None else []):
+        if str(material.get("model", "")).lower() == "ideal_gas":
+            gamma = float(material.get("gamma") or 1.4)
+            factor = max(factor, 2.0 / max(gamma - 1.0, 1e-3))
+    return factor
+
+
 def _solver_reason(status: str) -> tuple:
     message = status.split(":", 1)[1].strip() if ":" in status else status
     reason = next((r for key, r in SOLVER_FAILURES if key in message), "solver stopped")
@@ -124,6 +136,8 @@ def classify(results: Results, energy_bound: float = 0.1, case=None) -> dict:
     x0 = _vector(first, "", dim)[real0]
     speed0 = float(np.sqrt(np.sum(_vector(first, "v", dim)[real0] ** 2, axis=1)).max()) if real0.any() else 0.0
     diagonal = float(np.linalg.norm(np.ptp(x0, axis=0))) if len(x0) else 0.0
+    sound = float(first["c"][real0].max()) if "c" in first and real0.any() else 0.0
+    speed0 += _expansion_factor(case) * sound
     gravity = _gravity(case, dim)
     g = float(np.linalg.norm(gravity))
 

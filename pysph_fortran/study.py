@@ -288,9 +288,10 @@ def run_study(variants, out_dir, workers: int | None = None, threads: int = 1, p
             k = futures[future]
             record = future.result()
             folder = out_dir / variants[k].name
-            if evaluate is not None and "evaluated" not in record:
+            if evaluate is not None and (record.get("evaluated") != evaluate.__name__ or "stability" not in record
+                                         and evaluate is _evaluate_accuracy):
                 evaluate(record, folder / "results.h5")
-                record["evaluated"] = True
+                record["evaluated"] = evaluate.__name__
                 saved = {key: value for key, value in record.items() if key != "reused"}
                 (folder / _RECORD).write_text(json.dumps(saved, indent=1) + "\n")
             records[k] = record
@@ -303,8 +304,9 @@ def run_study(variants, out_dir, workers: int | None = None, threads: int = 1, p
 # Accuracy against speed
 
 def pareto_front(records) -> list:
-    """Names of the records no other record beats in both wall time and error."""
-    usable = sorted((r for r in records if r.get("error") is not None and r.get("wall_seconds")),
+    """Names of the stable records that no other stable record beats in both wall time and error."""
+    usable = sorted((r for r in records if r.get("error") is not None and r.get("wall_seconds")
+                     and (r.get("stability") or {}).get("outcome", "stable") == "stable"),
                     key=lambda r: (r["wall_seconds"], r["error"]))
     front, best = [], math.inf
     for record in usable:
@@ -316,18 +318,22 @@ def pareto_front(records) -> list:
 
 
 def _evaluate_accuracy(record: dict, results_path: Path) -> None:
+    """The error against the reference, and the stability detectors' verdict: a run they
+    flag keeps its error in the table but is left off the Pareto front."""
+    from .failures import classify
     from .metrics import evaluate
     from .results import Results
 
     record["error"] = None
-    if record.get("status") != "completed":
+    if not str(record.get("status", "")).startswith("completed"):
         return
-    try:
-        with Results(results_path) as results:
+    with Results(results_path) as results:
+        try:
             record.update(evaluate(results))
-    except ValueError as exc:
-        record["status"] = "completed; metric failed"
-        record["reason"] = str(exc)
+        except ValueError as exc:
+            record["status"] = "completed; metric failed"
+            record["reason"] = str(exc)
+        record["stability"] = classify(results)
 
 
 def _progress_printer(stream):
@@ -396,10 +402,14 @@ def plot_accuracy_speed(table: dict, image) -> None:
             continue
         marker = _CASE_MARKERS[cases.index(record["case"]) % len(_CASE_MARKERS)]
         error = max(record["error"], 1e-6)
+        colour = _FAMILY_COLOURS.get(record["family"], "grey")
+        unstable = (record.get("stability") or {}).get("outcome", "stable") != "stable"
         ax.scatter(record["wall_seconds"], error, marker=marker, s=60 if record["name"] in front else 36,
-                   color=_FAMILY_COLOURS.get(record["family"], "grey"),
-                   edgecolors="black" if record["name"] in front else "none", zorder=3)
+                   color="none" if unstable else colour, zorder=3,
+                   edgecolors=colour if unstable else ("black" if record["name"] in front else "none"))
         tag = record["label"] if len(cases) == 1 else f"{record['case']}: {record['label']}"
+        if unstable:
+            tag += f" ({record['stability']['reason']})"
         anchor = (math.log10(record["wall_seconds"]), math.log10(error))
         stack = sum(1 for a in placed if abs(a[0] - anchor[0]) < 0.08 and abs(a[1] - anchor[1]) < 0.03)
         placed.append(anchor)
@@ -414,6 +424,8 @@ def plot_accuracy_speed(table: dict, image) -> None:
             ax.scatter([], [], color=colour, label=family)
     for k, name in enumerate(cases):
         ax.scatter([], [], marker=_CASE_MARKERS[k % len(_CASE_MARKERS)], color="grey", label=name)
+    if any((r.get("stability") or {}).get("outcome", "stable") != "stable" for r in records if r.get("error") is not None):
+        ax.scatter([], [], color="none", edgecolors="grey", label="flagged by the stability detectors")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time of the run, s (1 thread)")

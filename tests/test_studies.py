@@ -131,6 +131,8 @@ def test_accuracy_speed_study_of_the_shock_tube(tmp_path, capsys):
     rows = {r["name"].split("/", 1)[1]: r for r in table["variants"]}
     assert set(rows) == {"dx2", "base", "dx0.5", "density_continuity", "search_cell_list",
                          "search_position_code"}
+    # every run that completed was also checked by the stability detectors (the tube is stable)
+    assert all(r["stability"]["outcome"] == "stable" for r in rows.values() if r["error"] is not None)
     errors = [rows[k]["error"] for k in ("dx2", "base", "dx0.5")]
     assert errors[0] > errors[1] > errors[2]                                 # converges
     # every search finds the same pairs in the same order: the same result bit for bit
@@ -154,6 +156,15 @@ def test_accuracy_speed_study_of_the_shock_tube(tmp_path, capsys):
                                  families=("resolution", "search", "density"), stream=None)
     assert {p: p.stat().st_mtime_ns for p in out.rglob("results.h5")} == stamps
     assert [r["error"] for r in again["variants"]] == [r["error"] for r in table["variants"]]
+
+
+def test_unstable_runs_stay_off_the_pareto_front():
+    rows = [{"name": "fast", "wall_seconds": 1.0, "error": 0.1, "stability": {"outcome": "stable"}},
+            {"name": "cheat", "wall_seconds": 2.0, "error": 0.01, "stability": {"outcome": "failed"}},
+            {"name": "slow", "wall_seconds": 5.0, "error": 0.05, "stability": {"outcome": "stable"}},
+            {"name": "worse", "wall_seconds": 6.0, "error": 0.08, "stability": {"outcome": "stable"}},
+            {"name": "broken", "wall_seconds": 0.5, "error": None}]
+    assert study.pareto_front(rows) == ["fast", "slow"]
 
 
 def test_a_case_without_reference_is_refused_before_any_run(tmp_path):
