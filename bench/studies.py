@@ -17,12 +17,15 @@ HERE = Path(__file__).resolve().parent
 CASES = HERE.parent / "cases"
 
 #: name -> (kind, cases, options). Resolution levels are spacing factors (1 = as shipped); the
-#: column collapse runs coarser than shipped (2.5 mm takes 17 min a run on one core).
+#: column collapse runs coarser than shipped (2.5 mm takes 17 min a run on one core). At a = 0.5
+#: (the shipped column) the metric is the height kept at the wall, which hardly discriminates;
+#: the a = 2 column (5 mm as shipped) is measured by its run-out against Nguyen et al.'s law.
 STUDIES = {
     "shock_tube": ("accuracy", ["shock_tube.nml"], {}),
     "oscillating_plate": ("accuracy", ["oscillating_plate_2d.nml"], {}),
     "taylor_bar": ("accuracy", ["taylor_bar_3d.nml", "taylor_bar_axisymmetric.nml"], {}),
     "column_collapse": ("accuracy", ["column_collapse_2d.nml"], {"levels": (4.0, 2.0, 1.4), "at": 2.0}),
+    "column_collapse_a2": ("accuracy", ["column_collapse_a2_2d.nml"], {"levels": (2.0, 1.0, 0.7)}),
     "stability": ("stability", ["shock_tube.nml", "rubber_rings_2d.nml", "taylor_bar_axisymmetric.nml"], {}),
     "stability_plate": ("stability", ["oscillating_plate_2d.nml"], {"t_end": 0.3}),
     "stability_column": ("stability", ["column_collapse_2d.nml"], {"spacing_factor": 2.0, "t_end": 0.5}),

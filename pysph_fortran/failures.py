@@ -32,7 +32,10 @@ import numpy as np
 
 from .results import Results
 
-__all__ = ["classify", "pieces", "total_energy", "SOLVER_FAILURES"]
+__all__ = ["classify", "pieces", "total_energy", "SOLVER_FAILURES", "VERSION"]
+
+#: Changes whenever a detector changes, so studies classify their kept runs again.
+VERSION = 2
 
 #: How the solver's own failure messages map to the study's reasons.
 SOLVER_FAILURES = (("non-finite", "non-finite value"), ("invalid value", "non-finite value"),

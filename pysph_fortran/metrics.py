@@ -28,7 +28,10 @@ import numpy as np
 from .case import Case
 from .results import Results
 
-__all__ = ["METRICS", "evaluate", "reference_of"]
+__all__ = ["METRICS", "VERSION", "evaluate", "reference_of"]
+
+#: Changes whenever a metric's definition changes, so studies evaluate their kept runs again.
+VERSION = 2
 
 #: metric name -> what it measures (for messages and chart labels)
 METRICS = {
@@ -112,23 +115,26 @@ def _length_ratio(results: Results, case: Case, reference: dict) -> float:
     return float(length(results.frame(-1)) / length(results.frame(0)))
 
 
-def _column(frame: dict, spacing: float, wall_x: float):
-    """Run-out (front, ignoring the outermost 0.2 % of particles) and height at the wall."""
+def _column(frame: dict, spacing: float, wall_x: float, floor_y: float):
+    """Run-out from the side wall (the front, ignoring the outermost 0.2 % of particles) and
+    height above the floor next to the wall (within two spacings), both to the particle surface."""
     real = _material(frame)
     x, y = frame["x"][real], frame["y"][real]
     run_out = np.percentile(x, 99.8) + 0.5 * spacing - wall_x
-    at_wall = y[x - wall_x < 2.0 * spacing].max() + 0.5 * spacing - (y.min() - 0.5 * spacing)
+    at_wall = y[x - wall_x < 2.0 * spacing].max() + 0.5 * spacing - floor_y
     return run_out, at_wall
 
 
 def _column_ratios(results: Results, case: Case):
     spacing = _material_spacing(case)
     first = results.frame(0)
+    # the side wall and the floor: where the initial column's particle surfaces are
     wall_x = first["x"][_material(first)].min() - 0.5 * spacing
-    width, height = _column(first, spacing, wall_x)
+    floor_y = first["y"][_material(first)].min() - 0.5 * spacing
+    width, height = _column(first, spacing, wall_x, floor_y)
     # the initial front: all particles, not the 99.8th percentile
     width = first["x"][_material(first)].max() + 0.5 * spacing - wall_x
-    run_out, at_wall = _column(results.frame(-1), spacing, wall_x)
+    run_out, at_wall = _column(results.frame(-1), spacing, wall_x, floor_y)
     return run_out / width, at_wall / height
 
 

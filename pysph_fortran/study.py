@@ -275,6 +275,14 @@ def _describe_run(results) -> dict:
             "wall_seconds": float(info.get("wall_total", 0.0)), "threads": int(info.get("threads", 1))}
 
 
+def _evaluation_tag(evaluate) -> str:
+    """Which evaluation a record has had: a kept run is evaluated again when the metrics or the
+    failure detectors have changed since."""
+    from . import failures, metrics
+
+    return f"{evaluate.__name__} metrics {metrics.VERSION} failures {failures.VERSION}"
+
+
 def run_study(variants, out_dir, workers: int | None = None, threads: int = 1, progress=None,
               timeout: float | None = None, evaluate=None) -> list:
     """Run the variants (``workers`` at a time), calling ``evaluate(record, results_path)`` on
@@ -288,10 +296,9 @@ def run_study(variants, out_dir, workers: int | None = None, threads: int = 1, p
             k = futures[future]
             record = future.result()
             folder = out_dir / variants[k].name
-            if evaluate is not None and (record.get("evaluated") != evaluate.__name__ or "stability" not in record
-                                         and evaluate is _evaluate_accuracy):
+            if evaluate is not None and record.get("evaluated") != _evaluation_tag(evaluate):
                 evaluate(record, folder / "results.h5")
-                record["evaluated"] = evaluate.__name__
+                record["evaluated"] = _evaluation_tag(evaluate)
                 saved = {key: value for key, value in record.items() if key != "reused"}
                 (folder / _RECORD).write_text(json.dumps(saved, indent=1) + "\n")
             records[k] = record
