@@ -441,13 +441,12 @@ def plot_accuracy_speed(table: dict, image) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     missing = [f"{r['name']}: {r.get('status')}" for r in records if r.get("error") is None]
-    ax.set_title("accuracy against speed: " + ", ".join(cases), fontsize=10)
-    if missing:
+    title = "accuracy against speed: " + ", ".join(cases)
+    if missing:   # under the title, where no point or legend can sit
         import textwrap
 
-        note = "not on the chart:\n" + "\n".join(textwrap.shorten(m, 110) for m in missing)
-        ax.text(0.01, 0.01, note, transform=ax.transAxes, fontsize=6, va="bottom", ha="left",
-                bbox=dict(facecolor="white", alpha=0.8, edgecolor="none"))
+        title += "\n" + "\n".join(textwrap.shorten("not on the chart: " + m, 130) for m in missing)
+    ax.set_title(title, fontsize=9)
     figure.savefig(image, dpi=120)
 
 
