@@ -167,6 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--only", metavar="FAMILY", nargs="+", choices=("resolution", "kernel", "density", "search"),
         help="run only these families of variants",
     )
+    accuracy.add_argument(
+        "--forms", action="store_true",
+        help="also run the cheaper model forms that 'advise' finds for each case (e.g. the "
+        "axisymmetric form of a 3-D cylinder), at the resolution levels",
+    )
     stab = kinds.add_parser(
         "stability", help="sweep the settings where SPH is known to fail and classify each run",
         description="Run each CASE with the settings where SPH is known to fail (a time step "
@@ -311,7 +316,8 @@ def _cmd_study(args) -> int:
     if args.study == "accuracy-speed":
         try:
             table = study.accuracy_speed(args.cases, args.output, levels=args.levels, at=args.at,
-                                         families=args.only, workers=args.workers, timeout=args.time_limit)
+                                         families=args.only, workers=args.workers, timeout=args.time_limit,
+                                         forms=args.forms)
         except ValueError as exc:
             raise CaseError(str(exc)) from None
         print(f"{len(table['variants'])} variants; Pareto front: {', '.join(table['pareto']) or 'none'}")

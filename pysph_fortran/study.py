@@ -33,7 +33,7 @@ from pathlib import Path
 from .case import Case
 from .errors import CaseError
 
-__all__ = ["Variant", "accuracy_speed_variants", "stability_variants", "refine", "run_study",
+__all__ = ["Variant", "accuracy_speed_variants", "leaner_forms", "stability_variants", "refine", "run_study",
            "accuracy_speed", "stability", "pareto_front", "DEFAULT_LEVELS"]
 
 #: Spacing factors of the resolution levels by dimension (1 = the case as shipped): three levels
@@ -357,24 +357,49 @@ def _progress_printer(stream):
     return show
 
 
+def leaner_forms(case_path, folder) -> list:
+    """Case files of the cheaper model forms that :func:`pysph_fortran.advise.advise` finds for
+    a case (e.g. the axisymmetric form of a 3D cylinder), written into ``folder``."""
+    from .advise import advise
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for form in advise(case_path)["forms"]:
+        if form.get("exactness") == "as given" or not form.get("case_text"):
+            continue
+        case = Case.from_string(form["case_text"])
+        path = folder / f"{case.name}.nml"
+        path.write_text(form["case_text"])
+        paths.append(path)
+    return paths
+
+
 def accuracy_speed(case_paths, out_dir, levels=None, at: float = 1.0, families=None, workers=None,
-                   stream="stderr", timeout=None) -> dict:
+                   stream="stderr", timeout=None, forms: bool = False) -> dict:
     """Run the accuracy-speed study of one or more cases; write ``accuracy_speed.json`` and
-    ``accuracy_speed.png`` into ``out_dir`` and return the table."""
+    ``accuracy_speed.png`` into ``out_dir`` and return the table.  With ``forms``, the leaner
+    model forms that ``advise`` finds for each case run too, at the resolution levels."""
+    from .metrics import reference_of
+
     out_dir = Path(out_dir).resolve()   # absolute: the refined cases name their particle files by it
     out_dir.mkdir(parents=True, exist_ok=True)
-    variants = []
+    variants, listed = [], []
     for path in case_paths:
-        case = Case.from_file(path)
-        from .metrics import reference_of
-        reference_of(case)  # fail before running anything
+        reference_of(Case.from_file(path))  # fail before running anything
+        listed.append(path)
         variants += accuracy_speed_variants(path, levels=levels, at=at, families=families,
                                             scratch=out_dir / "particle_files")
+        if forms:
+            for form_path in leaner_forms(path, out_dir / "forms"):
+                variants += accuracy_speed_variants(form_path, levels=levels, families=("resolution",),
+                                                    scratch=out_dir / "particle_files")
+                listed.append(form_path)
     stream = sys.stderr if stream == "stderr" else stream   # looked up now: pytest swaps sys.stderr
     printer = _progress_printer(stream) if stream is not None else None
     records = run_study(variants, out_dir, workers=workers, progress=printer, timeout=timeout,
                         evaluate=_evaluate_accuracy)
-    table = {"study": "accuracy-speed", "cases": [str(p) for p in case_paths],
+    table = {"study": "accuracy-speed", "cases": [str(p) for p in listed],
              "threads_per_run": 1, "variants": [_public(r) for r in records],
              "pareto": pareto_front(records)}
     (out_dir / "accuracy_speed.json").write_text(json.dumps(table, indent=1) + "\n")

@@ -167,6 +167,23 @@ def test_unstable_runs_stay_off_the_pareto_front():
     assert study.pareto_front(rows) == ["fast", "slow"]
 
 
+def test_the_leaner_model_form_joins_the_study(tmp_path):
+    """--forms: the axisymmetric form that advise finds for a 3D cylinder runs beside it, and
+    both stay at rest (L/L0 = 1) when nothing moves."""
+    case = pf.Case.from_file(CASES / "taylor_bar_3d.nml")
+    case.particles[0].update(velocity=[0.0, 0.0, 0.0], radius=1.5e-3, length=4.0e-3, spacing=0.5e-3)
+    case.run.update(t_end=2.0e-7, name="resting_bar")
+    path = case.write(tmp_path / "resting_bar.nml")
+    table = study.accuracy_speed([path], tmp_path / "study", levels=(1.0,), families=("resolution",),
+                                 forms=True, stream=None)
+    names = [r["name"] for r in table["variants"]]
+    assert names == ["resting_bar/base", "resting_bar_axisymmetric/base"]
+    assert len(table["cases"]) == 2
+    for record in table["variants"]:
+        assert record["measured"] == pytest.approx(1.0, abs=1e-6), record["name"]
+    assert table["variants"][1]["particles"] < table["variants"][0]["particles"] / 5
+
+
 def test_a_case_without_reference_is_refused_before_any_run(tmp_path):
     code = cli_main(["study", "accuracy-speed", str(CASES / "rubber_rings_2d.nml"), "-o", str(tmp_path / "s")])
     assert code == 2
