@@ -71,9 +71,10 @@ def test_time_step_past_the_limit_fails_detectably():
 @pytest.mark.validation
 @pytest.mark.parametrize("aspect", [0.5, 1.0, 2.0])
 def test_collapse_follows_the_scaling_laws(aspect):
-    """Issue 5's check at the bench's finer spacing (about 10 to 25 minutes each on one core).
-    Measured (README): heights within 3 %, run-outs 15-16 % short of the laws at a = 1 and 2."""
-    spacing = 0.0025
+    """Issue 5's check at 1.875 mm (15 to 40 minutes each on one core). Measured on commit
+    dd031ff (README): a = 0.5 h/h0 0.993; a = 1 h/h0 0.679, d/d0 3.68 (-13.5 % of 4.25); a = 2
+    h/h0 0.444, d/d0 6.99 (-4.2 % of 7.30). At 2.5 mm the run-out at a = 1 was 15.5 % short."""
+    spacing = 0.001875
     case, width, height = collapse_case(aspect, spacing, t_end=1.0)
     results = run(case)
     run_out, at_wall, speed = final_profile(results, spacing)
