@@ -45,8 +45,8 @@ _SOLIDS = ("elastic", "von_mises")
 
 
 def _vector(frame: dict, prefix: str, dim: int) -> np.ndarray:
-    names = [prefix + c for c in "xyz"[:dim]] if prefix == "v" else list("xyz"[:dim])
-    return np.stack([frame[n] for n in names], axis=1)
+    """Positions (prefix '') or velocities (prefix 'v') as an (n, dim) array."""
+    return np.stack([frame[prefix + c] for c in "xyz"[:dim]], axis=1)
 
 
 def _gravity(case, dim: int) -> np.ndarray:

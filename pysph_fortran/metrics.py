@@ -131,7 +131,7 @@ def _column_ratios(results: Results, case: Case):
     # the side wall and the floor: where the initial column's particle surfaces are
     wall_x = first["x"][_material(first)].min() - 0.5 * spacing
     floor_y = first["y"][_material(first)].min() - 0.5 * spacing
-    width, height = _column(first, spacing, wall_x, floor_y)
+    _, height = _column(first, spacing, wall_x, floor_y)
     # the initial front: all particles, not the 99.8th percentile
     width = first["x"][_material(first)].max() + 0.5 * spacing - wall_x
     run_out, at_wall = _column(results.frame(-1), spacing, wall_x, floor_y)

@@ -34,7 +34,7 @@ from .case import Case
 from .errors import CaseError
 
 __all__ = ["Variant", "accuracy_speed_variants", "leaner_forms", "stability_variants", "refine", "run_study",
-           "accuracy_speed", "stability", "pareto_front", "DEFAULT_LEVELS"]
+           "accuracy_speed", "stability", "pareto_front", "sphsim_path", "DEFAULT_LEVELS"]
 
 #: Spacing factors of the resolution levels by dimension (1 = the case as shipped): three levels
 #: that a 2-core machine runs in minutes.
@@ -207,13 +207,14 @@ def accuracy_speed_variants(case_path, levels=None, at: float = 1.0, families=No
 # ---------------------------------------------------------------------------------------------
 # Running variants
 
-def _sphsim() -> str:
+def sphsim_path() -> str:
+    """The installed sphsim: beside this Python (a virtual environment's bin/), else on PATH."""
     beside = Path(sys.executable).parent / "sphsim"
     if beside.exists():
         return str(beside)
     found = shutil.which("sphsim")
     if found is None:
-        raise FileNotFoundError("sphsim is not installed beside this Python nor on PATH")
+        raise FileNotFoundError("sphsim is not installed beside this Python nor on PATH (run 'bash .ci/setup')")
     return found
 
 
@@ -241,7 +242,7 @@ def _run_one(variant: Variant, folder: Path, threads: int, timeout: float | None
               "case": variant.source, "settings": variant.settings, "case_text": text}
     start = time.perf_counter()
     try:
-        done = subprocess.run([_sphsim(), str(case_file), "-o", str(out), "--quiet"], capture_output=True,
+        done = subprocess.run([sphsim_path(), str(case_file), "-o", str(out), "--quiet"], capture_output=True,
                               text=True, timeout=timeout, env=dict(os.environ, OMP_NUM_THREADS=str(threads)))
         returncode, message = done.returncode, (done.stderr or done.stdout).strip()
     except subprocess.TimeoutExpired:

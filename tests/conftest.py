@@ -1,8 +1,6 @@
 """Shared fixtures: the installed solver executable, the cases folder, the compiled API."""
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,13 +14,9 @@ DEBUG_BUILD = os.environ.get("PYSPH_DEBUG_BUILD") == "1"
 
 def find_sphsim():
     """sphsim next to this Python (the virtual environment's bin/), else on PATH."""
-    beside = Path(sys.executable).parent / "sphsim"
-    if beside.exists():
-        return str(beside)
-    found = shutil.which("sphsim")
-    if found is None:
-        raise RuntimeError("sphsim is not installed: run 'bash .ci/setup'")
-    return found
+    from pysph_fortran.study import sphsim_path
+
+    return sphsim_path()
 
 
 @pytest.fixture(scope="session")
