@@ -3,6 +3,7 @@ py.install_sources(
   'advise.py',
   'case.py',
   'cli.py',
+  'element.py',
   'errors.py',
   'failures.py',
   'metrics.py',

@@ -12,68 +12,26 @@ from test_krieg import A0, A1, A2, CURVE_PRESSURE, CURVE_STRAIN, G, K, P_CUT, lo
 RHO = 2260.0
 
 
-def column_case(tmp_path, speed=0.05, reverse=0.03, t_end=0.04, curve=None, yield_table=None):
-    strain, pressure = (CURVE_STRAIN, CURVE_PRESSURE) if curve is None else curve
-    if yield_table is None:
-        yield_lines = f"yield_a0 = {A0}\n  yield_a1 = {A1}\n  yield_a2 = {A2}"
-    else:
-        yield_lines = (f"yield_pressure = {', '.join(repr(float(v)) for v in yield_table[0])}\n"
-                       f"  yield_curve = {', '.join(repr(float(v)) for v in yield_table[1])}")
-    text = f"""
-&run
-  name = 'krieg_column'
-  dimension = 1
-  t_end = {t_end}
-  output_interval = 0.001
-/
-&sph
-  density = 'continuity'
-  search = 'cell_list'
-  h_factor = 1.2
-  beta = 0.0
-/
-&material
-  id = 1
-  model = 'krieg'
-  reference_density = {RHO}
-  bulk_modulus = {K}
-  shear_modulus = {G}
-  {yield_lines}
-  loading_strain = {', '.join(repr(float(v)) for v in strain)}
-  loading_pressure = {', '.join(repr(float(v)) for v in pressure)}
-  pressure_cutoff = {P_CUT}
-/
-&particles
-  shape = 'line'
-  x_min = 0.0
-  x_max = 0.1
-  spacing = 0.002
-  density = {RHO}
-/
-&particles          ! fixed end
-  shape = 'line'
-  x_min = -0.006
-  x_max = 0.0
-  spacing = 0.002
-  density = {RHO}
-  wall = .true.
-  wall_normal = 1
-/
-&particles          ! piston: in at {speed} m/s, back out after {reverse} s
-  shape = 'line'
-  x_min = 0.1
-  x_max = 0.106
-  spacing = 0.002
-  density = {RHO}
-  wall = .true.
-  wall_normal = -1
-  velocity = {-speed}
-  reverse_time = {reverse}
-/
-"""
-    path = tmp_path / "krieg_column.nml"
-    path.write_text(text)
-    return path
+def column_case(tmp_path, t_end=None, curve=None, yield_table=None, reverse=None):
+    """cases/krieg_column_1d.nml (the piston loads to eps_v 0.014 and unloads), written to
+    tmp_path/krieg_column.nml with the loading curve, yield table, end time or piston reversal
+    replaced when given (reverse = 0: the piston never reverses)."""
+    from pysph_fortran import Case
+    from conftest import CASES
+    case = Case.from_file(CASES / "krieg_column_1d.nml")
+    material = case.material(1)
+    if curve is not None:
+        material["loading_strain"], material["loading_pressure"] = list(curve[0]), list(curve[1])
+    if yield_table is not None:
+        for key in ("yield_a0", "yield_a1", "yield_a2"):
+            material.pop(key)
+        material["yield_pressure"], material["yield_curve"] = list(yield_table[0]), list(yield_table[1])
+    if t_end is not None:
+        case.run["t_end"] = t_end
+    if reverse is not None:
+        piston = case.particles[-1]
+        piston["reverse_time"] = reverse if reverse > 0 else None
+    return case.write(tmp_path / "krieg_column.nml")
 
 
 def interior_path(results):
@@ -154,3 +112,77 @@ def test_tabulated_yield_stress_caps_the_deviator(tmp_path):
     assert frame["volume_strain"][inside].mean() > 0.01
     np.testing.assert_allclose(frame["von_mises"][inside], limit, rtol=1e-9)
     assert np.all(frame["plastic_strain"][inside] > 0)
+
+
+# ---- the 2D block: uniaxial strain, then shear at constant volume (cases/krieg_block_2d.nml)
+
+BLOCK_SIDE = 0.04      # m, the case's block (square)
+SHEAR_START = 0.024    # s, the right wall starts moving out
+
+
+def middle(x, y):
+    """The middle quarter of the block by area, away from the walls' disturbance."""
+    lo, hi = 0.25 * BLOCK_SIDE, 0.75 * BLOCK_SIDE
+    return (x > lo) & (x < hi) & (y > lo) & (y < hi)
+
+
+@pytest.fixture(scope="module")
+def block(cases):
+    from pysph_fortran.element import region_path
+    results = run(cases / "krieg_block_2d.nml")
+    return results, region_path(results, middle)
+
+
+def test_block_deforms_homogeneously_in_the_middle(block):
+    _, path = block
+    F = path["F"]
+    shear = path["time"] > SHEAR_START + 0.004
+    # stage 1 compresses along y only; stage 2 stretches x as much as it shortens y
+    assert abs(F[-1, 0, 0] - 1.0) > 0.01 and abs(F[-1, 1, 1] - 1.0) > 0.02
+    np.testing.assert_allclose(np.log(F[-1, 0, 0] * F[-1, 1, 1]) - np.log(F[shear][0, 0, 0] * F[shear][0, 1, 1]),
+                               0.0, atol=1e-3)
+    # the fit of x = F X + c leaves less than 2 % of the spacing (2 mm) anywhere in the region
+    # (measured: 1 % at the end, growing as the plastic flow starts to localise)
+    assert path["residual"].max() < 0.04e-3
+    # and the pressure varies across it by less than 2 % of its peak (measured 1.4 % at the end)
+    assert np.all(path["p_std"] < 0.02 * path["p"].max())
+
+
+def test_block_in_compression_and_shear_follows_the_material_point(block):
+    """Issue 5: the SPH block agrees with the single material point within 2 %, here along the
+    strain path measured in the block's middle (fitted F; eps_v as the block integrated it)."""
+    from pysph_fortran.element import krieg_point, velocity_gradients
+    results, path = block
+    dt = 1.0e-6
+    gradients, ends = velocity_gradients(path["time"], path["F"], dt, path["volume_strain"], path["dimension"])
+    point = krieg_point(results.case.material(1), gradients, dt)
+    at_frames = ends[1:] - 1
+    p_point = np.r_[0.0, point["p"][at_frames]]
+    s_point = np.vstack([np.zeros(6), point["stress"][at_frames]])
+    scale = path["p"].max()
+    assert scale > 2.0e5                       # compressed onto the loading curve's second segment
+    assert np.abs(path["p"] - p_point).max() <= 0.02 * scale
+    for k, name in enumerate(("sxx", "syy", "szz")):
+        assert np.abs(path[name] - s_point[:, k]).max() <= 0.02 * scale, name
+    assert np.abs(path["sxy"]).max() <= 0.02 * scale  # pure shear on the box axes: no s_xy
+
+
+def test_block_shear_saturates_at_the_yield_stress_without_dilating(block):
+    """Thesis Paper C: the deviator saturates at the yield stress of the reached pressure, and
+    the model has no plastic volume change (it cannot dilate): p stays on the loading curve of
+    the eps_v the walls impose while the block flows plastically."""
+    _, path = block
+    p, eps_v, vm = path["p"], path["volume_strain"], path["von_mises"]
+    plastic = path["plastic_strain"] > 1.0e-3
+    assert plastic.sum() >= 10 and np.all(path["time"][plastic] > SHEAR_START)
+    elastic = path["time"] <= SHEAR_START
+    assert np.all(path["plastic_strain"][elastic] == 0.0)
+    yield_vm = np.sqrt(3.0 * (A0 + A1 * p + A2 * p**2))
+    # the mean of sqrt(3 J2) over the region sits on the yield stress of the mean pressure within 1 %
+    np.testing.assert_allclose(vm[plastic], yield_vm[plastic], rtol=0.01)
+    # below it before, by a clear margin at the end of the compression
+    assert vm[elastic][-1] < 0.7 * yield_vm[elastic][-1]
+    np.testing.assert_allclose(p[plastic], loading_curve(eps_v[plastic]), rtol=0.005)
+    # no dilatancy: confined, a dilatant material would build pressure as it flows (compare the
+    # Drucker-Prager test with psi > 0); here p moves only with the walls' small compression
+    assert np.ptp(p[plastic]) < 0.05 * p.max()

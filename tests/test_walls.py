@@ -208,3 +208,115 @@ def test_block_on_an_inclined_segment_wall(tmp_path):
     last = results.frame(-1)
     real = last["type"] == 1
     assert np.min(last["x"][real] * n[0] + last["y"][real] * n[1]) > 0.0
+
+
+def cylinder_column_case(tmp_path, column="  layout = 'rings'\n", wall="  wall_facing = 'axis'\n  layout = 'rings'\n"):
+    """An elastic column (rho 1000, E 1 MPa) 0.1 m high in a 3D cylinder of radius 0.05 m:
+    a shell of wall particles 3 rings thick, facing the axis, on a floor 3 layers deep."""
+    dx, radius, height = 0.01, 0.05, 0.1
+    path = tmp_path / "cylinder_column.nml"
+    path.write_text(f"""
+&run
+  name = 'cylinder_column'
+  dimension = 3
+  t_end = 0.2
+  output_interval = 0.1
+  gravity = 0.0, 0.0, {-G}
+  damping = 40.0
+/
+{BLOCK_SPH_AND_MATERIAL}&particles
+  shape = 'cylinder'
+  centre = 0.0, 0.0, 0.0
+  radius = {radius}
+  length = {height}
+  spacing = {dx}
+  density = 1000.0
+{column}/
+&particles
+  shape = 'cylinder'
+  centre = 0.0, 0.0, 0.0
+  inner_radius = {radius}
+  radius = {radius + 3 * dx}
+  length = {height + 2 * dx}
+  spacing = {dx}
+  density = 1000.0
+  wall = .true.
+{wall}/
+&particles
+  shape = 'cylinder'
+  centre = 0.0, 0.0, {-3 * dx}
+  radius = {radius + 3 * dx}
+  length = {3 * dx}
+  spacing = {dx}
+  density = 1000.0
+  wall = .true.
+  wall_normal = 0, 0, 1
+/
+""")
+    return path
+
+
+def test_static_column_in_a_3d_cylindrical_wall(tmp_path):
+    """A round wall in 3D (issue 5: walls from cylinders): rings of wall particles whose normals
+    point at the axis hold the column without a leak, and, frictionless, leave its whole weight to
+    the floor: every layer's mean vertical stress is rho g depth within 2 % of rho g H."""
+    results = run(cylinder_column_case(tmp_path))
+    assert results.status == "completed"
+    frame = results.frame(-1)
+    real = frame["type"] == 1
+    x, y, z = frame["x"][real], frame["y"][real], frame["z"][real]
+    r = np.hypot(x, y)
+    # the outer ring of the column lies half a spacing inside the wall at r = 0.05 m
+    assert r.max() < 0.05 - 0.004
+    assert z.min() > 0.0
+    sigma_zz = -frame["p"][real] + frame["szz"][real]
+    top = z.max() + 0.005
+    scale = 1000.0 * G * 0.1
+    levels = np.unique(np.round(z, 3))
+    assert len(levels) == 10
+    for level in levels:
+        layer = np.abs(z - level) < 0.003
+        assert abs(sigma_zz[layer].mean() + 1000.0 * G * (top - level)) < 0.02 * scale, level
+    assert np.abs(np.c_[frame["vx"], frame["vy"], frame["vz"]][real]).max() < 1e-3
+
+
+def test_ring_layout_holds_the_mass_of_the_region(tmp_path):
+    from pysph_fortran import Simulation
+    with Simulation(cylinder_column_case(tmp_path)) as sim:
+        kind, mass, x, y, z = (sim.field(name) for name in ("type", "mass", "x", "y", "z"))
+        column = kind == 1
+        assert mass[column].sum() == pytest.approx(1000.0 * math.pi * 0.05**2 * 0.1, rel=1e-12)
+        shell = (kind == 2) & (z > 0.0)
+        assert mass[shell].sum() == pytest.approx(1000.0 * math.pi * (0.08**2 - 0.05**2) * 0.12, rel=1e-12)
+        # ring spacing along the circumference stays within 10 % of the spacing on every ring
+        r = np.round(np.hypot(x[column], y[column]), 6)
+        for radius in np.unique(r)[1:]:
+            count = np.sum(np.isclose(r, radius) & np.isclose(z[column], 0.005))
+            assert abs(2 * math.pi * radius / count / 0.01 - 1.0) < 0.1
+
+
+@pytest.mark.parametrize("column, wall, message", [
+    ("", "  wall_facing = 'axis'\n", "a round wall needs layout = 'rings'"),
+    ("", "  wall_facing = 'axis'\n  layout = 'rings'\n  wall_normal = 1, 0, 0\n", "'wall_normal' is not used by a wall with wall_facing"),
+    ("", "  layout = 'rings'\n", "needs 'wall_normal'"),
+    ("  start_time = 0.1\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'start_time' is not used by particles that are not a wall"),
+    ("  wall_facing = 'away'\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'wall_facing' is not used by particles that are not a wall"),
+])
+def test_round_wall_input_is_checked(tmp_path, column, wall, message):
+    from pysph_fortran import Simulation
+    from pysph_fortran.errors import CaseError
+    with pytest.raises(CaseError, match=message) as caught:
+        Simulation(cylinder_column_case(tmp_path, column=column, wall=wall))
+    assert "cylinder_column.nml:" in str(caught.value)
+
+
+def test_layout_and_wall_facing_belong_to_round_shapes(tmp_path):
+    from pysph_fortran import Simulation
+    from pysph_fortran.errors import CaseError
+    case = block_case(tmp_path, "square", (0.0, -G), 0.0, t_end=0.01)
+    text = case.read_text()
+    for extra, message in (("  layout = 'rings'\n", "'layout' is not used by shape 'rectangle'"),
+                           ("  wall_facing = 'axis'\n", "wall_facing belongs to round walls")):
+        case.write_text(text.replace("  friction = 0.0\n", "  friction = 0.0\n" + extra, 1))
+        with pytest.raises(CaseError, match=message):
+            Simulation(case)

@@ -698,7 +698,8 @@ contains
     select case (generator%shape)
     case (shape_segment)
       call check_parameters_for(context, "shape 'segment'", [character(len=12) :: 'x_min', 'x_max', 'wall', &
-        'wall_normal'], [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file', 'offset'], error)
+        'wall_normal'], [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file', 'offset', &
+        'layout'], error)
       if (allocated(error)) return
       call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
       if (allocated(error)) return
@@ -713,7 +714,8 @@ contains
       end if
     case (shape_line, shape_rectangle, shape_box)
       call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'x_min', 'x_max'], &
-        [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file', 'layers'], error)
+        [character(len=12) :: 'centre', 'radius', 'inner_radius', 'length', 'file', 'layers', &
+        'layout'], error)
       if (allocated(error)) return
       call get_vector(context, table, 'x_min', dim, generator%x_min, case, error)
       if (allocated(error)) return
@@ -753,9 +755,19 @@ contains
         call get_real(context, table, 'length', generator%length, case, error)
         if (allocated(error)) return
       end if
+      call get_string(context, table, 'layout', layout, case, error)
+      if (allocated(error)) return
+      generator%rings = layout == 'rings'
+      if (generator%rings .and. case%run%axisymmetric) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'layout')) // &
+          "&particles: layout = 'rings' makes rings around the disc's centre, which an axisymmetric case " // &
+          "already is (use ring_mass there)")
+        return
+      end if
     case (shape_file)
       call check_parameters_for(context, "shape '" // shape // "'", [character(len=12) :: 'file'], &
-        [character(len=12) :: 'x_min', 'x_max', 'centre', 'radius', 'inner_radius', 'length', 'offset'], error)
+        [character(len=12) :: 'x_min', 'x_max', 'centre', 'radius', 'inner_radius', 'length', 'offset', &
+        'layout'], error)
       if (allocated(error)) return
       call get_string(context, table, 'file', generator%file, case, error)
       if (allocated(error)) return
@@ -813,26 +825,52 @@ contains
           '&particles: a group is either fixed (a clamp of real material) or wall (virtual particles), not both')
         return
       end if
-      call check_parameters_for(context, 'wall particles', [character(len=12) :: 'wall_normal'], &
-        [character(len=12) ::], error)
-      if (allocated(error)) return
-      call get_vector(context, table, 'wall_normal', dim, generator%wall_normal, case, error)
-      if (allocated(error)) return
-      if (sqrt(sum(generator%wall_normal**2)) <= 0.0_dp) then
-        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'wall_normal')) // &
-          '&particles: wall_normal must not be zero')
-        return
+      if (given(context, 'wall_facing')) then
+        ! a round wall: each particle's normal is radial (set where the particles are made)
+        if (generator%shape /= shape_disc .and. generator%shape /= shape_cylinder) then
+          call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'wall_facing')) // &
+            "&particles: wall_facing belongs to round walls (shape 'disc' or 'cylinder'); give wall_normal instead")
+          return
+        end if
+        call check_parameters_for(context, 'a wall with wall_facing', [character(len=12) ::], &
+          [character(len=12) :: 'wall_normal'], error)
+        if (allocated(error)) return
+        ! a lattice cut at a circle has steps, and radial normals on steps let particles squeeze
+        ! through (measured: a frictionless 3D column leaked a layer through its cylinder wall)
+        if (.not. generator%rings) then
+          call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'wall_facing')) // &
+            "&particles: a round wall needs layout = 'rings' (a lattice cut at the radius has steps that " // &
+            "particles leak through)")
+          return
+        end if
+        call get_string(context, table, 'wall_facing', layout, case, error)
+        if (allocated(error)) return
+        generator%wall_facing = merge(1, -1, layout == 'axis')
+      else
+        call check_parameters_for(context, 'wall particles', [character(len=12) :: 'wall_normal'], &
+          [character(len=12) ::], error)
+        if (allocated(error)) return
+        call get_vector(context, table, 'wall_normal', dim, generator%wall_normal, case, error)
+        if (allocated(error)) return
+        if (sqrt(sum(generator%wall_normal**2)) <= 0.0_dp) then
+          call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'wall_normal')) // &
+            '&particles: wall_normal must not be zero')
+          return
+        end if
+        generator%wall_normal = generator%wall_normal / sqrt(sum(generator%wall_normal**2))
       end if
-      generator%wall_normal = generator%wall_normal / sqrt(sum(generator%wall_normal**2))
       call get_real(context, table, 'friction', generator%friction, case, error)
       if (allocated(error)) return
       call get_real(context, table, 'open_time', generator%open_time, case, error)
       if (allocated(error)) return
       call get_real(context, table, 'reverse_time', generator%reverse_time, case, error)
       if (allocated(error)) return
+      call get_real(context, table, 'start_time', generator%start_time, case, error)
+      if (allocated(error)) return
     else
       call check_parameters_for(context, 'particles that are not a wall', [character(len=12) ::], &
-        [character(len=12) :: 'wall_normal', 'friction', 'open_time', 'reverse_time'], error)
+        [character(len=12) :: 'wall_normal', 'friction', 'open_time', 'reverse_time', 'start_time', &
+        'wall_facing'], error)
       if (allocated(error)) return
     end if
   end subroutine read_generator

@@ -235,6 +235,10 @@ contains
       entry('particles', 'h', kind_real, 'm', '0', 'smoothing length; 0 = h_factor * spacing', ge=0.0_dp), &
       entry('particles', 'fixed', kind_logical, '-', '.false.', &
             'particles held in place (a clamp): velocity zero, stress still evolves'), &
+      entry('particles', 'layout', kind_string, '-', 'lattice', &
+            'disc or cylinder: a square (cubic) lattice cut at the radius, or concentric rings of equal ' // &
+            'arc spacing (a round surface without steps: use it for round walls and what they hold)', &
+            choices='lattice|rings'), &
       entry('particles', 'ring_mass', kind_string, '-', 'lattice', &
             'axisymmetric: a uniform lattice with ring mass ~ r (exact for uniform stress, also at the ' // &
             'axis), or equal ring masses, the thesis''s layout (spacing ~ r^(-1/2), `spacing` that of ' // &
@@ -255,6 +259,14 @@ contains
       entry('particles', 'reverse_time', kind_real, 's', '0', &
             'wall: time at which the wall velocity reverses (a piston that loads, then unloads); 0 = never', &
             ge=0.0_dp), &
+      entry('particles', 'start_time', kind_real, 's', '0', &
+            'wall: the wall rests until this time, then moves at its velocity (a second loading stage)', &
+            ge=0.0_dp), &
+      entry('particles', 'wall_facing', kind_string, '-', '', &
+            'disc or cylinder wall (layout rings): each particle''s normal points radially toward the ' // &
+            'axis (material inside: a silo, a die) or away from it (material outside: a pillar); ' // &
+            'instead of wall_normal', &
+            choices='axis|away'), &
       ! ---- &wall: rigid frictionless planes, one group per wall
       entry('wall', 'point', kind_real_vector, 'm', '0', 'a point on the wall plane'), &
       entry('wall', 'normal', kind_real_vector, '-', '', &

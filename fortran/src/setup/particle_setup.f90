@@ -26,6 +26,7 @@ module particle_setup
     real(dp), allocatable :: x(:, :)
     real(dp), allocatable :: v(:, :)   !< allocated only when the generator gives velocities
     real(dp), allocatable :: area(:)   !< axisymmetric: (r, z) area of each ring's cell
+    real(dp), allocatable :: volume(:) !< ring layouts: each particle's cell (area in 2D)
   end type generated_t
 
 contains
@@ -72,6 +73,7 @@ contains
           next = next + 1
           p%x(1:dim, next) = made(g)%x(1:dim, k)
           p%spacing(next) = gen%spacing
+          if (allocated(made(g)%volume)) mass = gen%density * made(g)%volume(k)
           if (case%run%axisymmetric) then
             ! a ring: mass = rho 2 pi r A for its cell of area A; h from the local spacing
             p%spacing(next) = sqrt(made(g)%area(k))
@@ -103,14 +105,37 @@ contains
           if (gen%wall) then
             p%ptype(next) = type_virtual
             p%wall_normal(1:dim, next) = gen%wall_normal(1:dim)
+            if (gen%wall_facing /= 0) p%wall_normal(1:dim, next) = radial_normal(gen, p%x(1:dim, next), dim)
             p%wall_friction(next) = gen%friction
             if (gen%open_time > 0.0_dp) p%wall_open_time(next) = gen%open_time
             if (gen%reverse_time > 0.0_dp) p%wall_reverse_time(next) = gen%reverse_time
+            if (gen%start_time > 0.0_dp) then
+              p%wall_start_time(next) = gen%start_time
+              p%wall_start_velocity(1:dim, next) = p%v(1:dim, next)
+              p%v(1:dim, next) = 0.0_dp
+            end if
           end if
         end do
       end associate
     end do
   end subroutine create_particles
+
+  !> The normal of a round wall at x: radial in the plane across the axis (z in 3D; the disc's
+  !> centre in 2D), toward the axis (wall_facing = 'axis') or away from it. A particle on the
+  !> axis itself has no radial direction and keeps a zero normal (it cannot be part of a wall
+  !> shell, whose inner radius is positive when it faces the axis).
+  pure function radial_normal(gen, x, dim) result(normal)
+    type(generator_settings_t), intent(in) :: gen
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: x(dim)
+    real(dp) :: normal(dim), length
+
+    normal = 0.0_dp
+    normal(1:2) = gen%centre(1:2) - x(1:2)
+    length = sqrt(sum(normal(1:2)**2))
+    if (length <= 0.0_dp) return
+    normal = real(gen%wall_facing, dp) * normal / length
+  end function radial_normal
 
   subroutine generate(gen, dim, axisymmetric, made, error)
     type(generator_settings_t), intent(in) :: gen
@@ -130,6 +155,10 @@ contains
     case (shape_line, shape_rectangle, shape_box)
       call lattice(gen%x_min, gen%x_max, gen%spacing, gen%offset, dim, made%x, error)
     case (shape_disc, shape_cylinder)
+      if (gen%rings) then
+        call ring_layout(gen, dim, made%x, made%volume)
+        return
+      end if
       lower = gen%centre - gen%radius
       upper = gen%centre + gen%radius
       if (gen%shape == shape_cylinder) then
@@ -256,6 +285,52 @@ contains
       end do
     end do
   end subroutine lattice
+
+  !> A disc or cylinder as concentric rings: nint((radius - inner_radius) / spacing) rings of
+  !> equal width dr, ring k at radius r_k = inner_radius + (k - 1/2) dr holding nint(2 pi r_k /
+  !> spacing) particles (at least one) equally spaced in angle, every other ring turned by half a
+  !> step; in 3D nint(length / spacing) such layers of equal height dz. Each particle's cell is
+  !> its share of the ring's annulus, 2 pi r_k dr / n_k (times dz), so the masses add up to the
+  !> region's mass exactly and the outer ring lies dr/2 inside the radius: a wall of rings from
+  !> that radius outward continues the spacing without a step.
+  subroutine ring_layout(gen, dim, x, volume)
+    type(generator_settings_t), intent(in) :: gen
+    integer, intent(in) :: dim
+    real(dp), allocatable, intent(out) :: x(:, :), volume(:)
+    integer :: n_rings, n_levels, k, j, m, n_k, next, total
+    real(dp) :: dr, dz, r_k, angle
+
+    n_rings = max(1, nint((gen%radius - gen%inner_radius) / gen%spacing))
+    dr = (gen%radius - gen%inner_radius) / real(n_rings, dp)
+    n_levels = 1
+    dz = 1.0_dp
+    if (dim == 3) then
+      n_levels = max(1, nint(gen%length / gen%spacing))
+      dz = gen%length / real(n_levels, dp)
+    end if
+    total = 0
+    do k = 1, n_rings
+      r_k = gen%inner_radius + (real(k, dp) - 0.5_dp) * dr
+      total = total + max(1, nint(two_pi * r_k / gen%spacing))
+    end do
+    allocate (x(dim, total * n_levels), volume(total * n_levels))
+    next = 0
+    do m = 1, n_levels
+      do k = 1, n_rings
+        r_k = gen%inner_radius + (real(k, dp) - 0.5_dp) * dr
+        n_k = max(1, nint(two_pi * r_k / gen%spacing))
+        do j = 1, n_k
+          next = next + 1
+          angle = two_pi * (real(j - 1, dp) + 0.5_dp * real(mod(k, 2), dp)) / real(n_k, dp)
+          x(1, next) = gen%centre(1) + r_k * cos(angle)
+          x(2, next) = gen%centre(2) + r_k * sin(angle)
+          if (dim == 3) x(3, next) = gen%centre(3) + (real(m, dp) - 0.5_dp) * dz
+          volume(next) = two_pi * r_k * dr / real(n_k, dp)
+          if (dim == 3) volume(next) = volume(next) * dz
+        end do
+      end do
+    end do
+  end subroutine ring_layout
 
   !> Wall particles along the segment a..b (2D): nint(|b - a| / spacing) per layer at the centres
   !> of equal intervals, layer l at (l - 1/2) spacing behind the segment (against the normal), so

@@ -262,6 +262,12 @@ contains
           sim%p%v_half(:, i) = -sim%p%v_half(:, i)
           sim%p%wall_reverse_time(i) = huge(1.0_dp)
         end if
+        ! walls that start late: from the step that reaches start_time on, the wall moves
+        if (sim%time >= sim%p%wall_start_time(i) * (1.0_dp - 1.0e-12_dp)) then
+          sim%p%v(1:dim, i) = sim%p%wall_start_velocity(1:dim, i)
+          sim%p%v_half(1:dim, i) = sim%p%wall_start_velocity(1:dim, i)
+          sim%p%wall_start_time(i) = huge(1.0_dp)
+        end if
       end do
     end if
     allocate (keep(sim%p%n))

@@ -51,6 +51,8 @@ module particles
     ! push it with, and the force-weighted wall normal, friction and wall velocity.
     logical :: has_walls = .false.
     real(dp), allocatable :: wall_normal(:, :), wall_friction(:), wall_open_time(:), wall_reverse_time(:)
+    !> a wall that starts late rests until wall_start_time, then moves at wall_start_velocity
+    real(dp), allocatable :: wall_start_time(:), wall_start_velocity(:, :)
     real(dp), allocatable :: contact_force(:), contact_normal(:, :), contact_friction(:)
     real(dp), allocatable :: contact_velocity(:, :)
   end type particles_t
@@ -100,8 +102,10 @@ contains
     n_wall = 0
     if (p%has_walls) n_wall = n
     allocate (p%wall_normal(dim, n_wall), p%wall_friction(n_wall), p%wall_open_time(n_wall))
-    allocate (p%wall_reverse_time(n_wall))
+    allocate (p%wall_reverse_time(n_wall), p%wall_start_time(n_wall), p%wall_start_velocity(dim, n_wall))
     p%wall_reverse_time = huge(1.0_dp)
+    p%wall_start_time = huge(1.0_dp)
+    p%wall_start_velocity = 0.0_dp
     allocate (p%contact_force(n_wall), p%contact_normal(dim, n_wall), p%contact_friction(n_wall))
     allocate (p%contact_velocity(dim, n_wall))
     p%wall_normal = 0.0_dp; p%wall_friction = 0.0_dp; p%wall_open_time = huge(1.0_dp)
@@ -164,6 +168,8 @@ contains
       p%wall_friction = p%wall_friction(order)
       p%wall_open_time = p%wall_open_time(order)
       p%wall_reverse_time = p%wall_reverse_time(order)
+      p%wall_start_time = p%wall_start_time(order)
+      p%wall_start_velocity = p%wall_start_velocity(:, order)
       p%contact_force = p%contact_force(order)
       p%contact_normal = p%contact_normal(:, order)
       p%contact_friction = p%contact_friction(order)
