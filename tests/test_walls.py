@@ -301,6 +301,7 @@ def test_ring_layout_holds_the_mass_of_the_region(tmp_path):
     ("", "  layout = 'rings'\n", "needs 'wall_normal'"),
     ("  start_time = 0.1\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'start_time' is not used by particles that are not a wall"),
     ("  wall_facing = 'away'\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'wall_facing' is not used by particles that are not a wall"),
+    ("", "  wall_facing = 'axis'\n  layout = 'rings'\n  start_time = 0.2\n  reverse_time = 0.1\n", "must come after start_time"),
 ])
 def test_round_wall_input_is_checked(tmp_path, column, wall, message):
     from pysph_fortran import Simulation

@@ -867,6 +867,13 @@ contains
       if (allocated(error)) return
       call get_real(context, table, 'start_time', generator%start_time, case, error)
       if (allocated(error)) return
+      if (generator%start_time > 0.0_dp .and. generator%reverse_time > 0.0_dp .and. &
+          generator%reverse_time <= generator%start_time) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'reverse_time')) // &
+          '&particles: reverse_time = ' // to_text(generator%reverse_time) // ' must come after start_time = ' // &
+          to_text(generator%start_time) // ' (the wall reverses the motion it started)')
+        return
+      end if
     else
       call check_parameters_for(context, 'particles that are not a wall', [character(len=12) ::], &
         [character(len=12) :: 'wall_normal', 'friction', 'open_time', 'reverse_time', 'start_time', &
