@@ -207,9 +207,16 @@ def test_without_the_axis_mirror_the_imploding_cylinder_fails_detectably(tmp_pat
     cut off at the axis, nothing holds the rings at r > 0, and the run must stop with a failure
     (or be classified as one), never pass silently."""
     from pysph_fortran import failures
+    from pysph_fortran.errors import SimulationError
+    from pysph_fortran.results import Results
 
-    results = run(rings_case(tmp_path, name="open_axis", velocity="-20.0, 0.0", n_steps=400,
-                             extra_run="  output_interval = 1.0e-4\n  axis_mirror = .false."), out=tmp_path / "a.h5")
+    out = tmp_path / "a.h5"
+    case = rings_case(tmp_path, name="open_axis", velocity="-20.0, 0.0", n_steps=400,
+                      extra_run="  output_interval = 1.0e-4\n  axis_mirror = .false.")
+    try:
+        results = run(case, out=out)
+    except SimulationError:
+        results = Results(out)      # the solver stopped it; the file records the failure
     verdict = failures.classify(results)
     assert verdict["outcome"] == "failed", verdict
 

@@ -5,7 +5,7 @@ module density
   use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t
   use kernel, only: kernel_w
-  use mirror_walls, only: wall_pairs_t, mirror_vector
+  use mirror_walls, only: wall_pairs_t, mirror_vector, x_image
   use particles, only: particles_t, type_virtual, continuity_weight
   implicit none
   private
@@ -47,13 +47,14 @@ contains
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim
-    real(dp) :: sum_i, dv(3), n(3), weight
+    real(dp) :: sum_i, dv(3), n(3), weight, moment_r, image(3)
 
     dim = p%dim
-    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim) private(i, j, k, sum_i, dv, n, weight) &
+    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim) private(i, j, k, sum_i, dv, n, weight, moment_r, image) &
     !$omp schedule(static) if(pairs%n >= parallel_pairs)
     do i = 1, pairs%n
       sum_i = 0.0_dp
+      moment_r = 0.0_dp
       if (p%has_walls) then
         if (p%ptype(i) == type_virtual) then
           p%drho(i) = 0.0_dp
@@ -71,6 +72,7 @@ contains
         end if
         sum_i = sum_i + continuity_weight(p, j) * pairs%gradient_factor(k) * &
           dot_product(dv(1:dim), p%x(1:dim, i) - p%x(1:dim, j))
+        moment_r = moment_r - continuity_weight(p, j) * pairs%gradient_factor(k) * (p%x(1, j) - p%x(1, i))**2
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
@@ -82,8 +84,14 @@ contains
           end if
         end if
         sum_i = sum_i + continuity_weight(p, j) * dot_product(dv(1:dim), wall_pairs%dwdx(1:dim, k))
+        image(1:dim) = x_image(wall_pairs%maps(wall_pairs%wall(k)), p%x(1:dim, j), dim)
+        moment_r = moment_r + continuity_weight(p, j) * wall_pairs%dwdx(1, k) * (image(1) - p%x(1, i))
       end do
-      if (p%axisymmetric) sum_i = sum_i * p%rho(i)
+      if (p%axisymmetric) then
+        ! rings: the hoop rate k u_r / r of forces:velocity_gradient (k the radial first moment)
+        p%hoop_factor(i) = moment_r
+        sum_i = p%rho(i) * (sum_i + (1.0_dp - moment_r) * p%v(1, i) / p%x(1, i))
+      end if
       p%drho(i) = sum_i
     end do
     !$omp end parallel do

@@ -53,7 +53,7 @@ contains
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
     real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3), acc_pair(3), n_j(3), push
-    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3)
+    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), r_image(3), hoop_q, wall_q
     logical :: use_artificial, corrected
 
     dim = p%dim
@@ -71,13 +71,15 @@ contains
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, a, w_ref, dim, use_artificial, gravity, &
     !$omp corrected) private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, &
-    !$omp wall_acc, part_i, part_j, grad_j, d_ij) &
+    !$omp wall_acc, part_i, part_j, grad_j, d_ij, r_image, hoop_q, wall_q) &
     !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
       de = 0.0_dp
       contact = 0.0_dp
       wall_acc = 0.0_dp
+      hoop_q = 0.0_dp
+      wall_q = 0.0_dp
       if (p%has_walls) then
         if (p%ptype(i) == type_virtual) then
           p%a(:, i) = 0.0_dp
@@ -88,16 +90,22 @@ contains
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         if (p%axisymmetric) then
-          part_i = a(:, i) * (p%rho(i) / p%rho(j))
-          part_j = a(:, j) * (p%rho(j) / p%rho(i))
+          ! rings: r_i sigma_i / (eta_i eta_j) + r_j sigma_j / (eta_i eta_j) (add_hoop_terms)
+          part_i = a(:, i) * (p%rho(i) / p%rho(j)) * p%x(1, i)
+          part_j = a(:, j) * (p%rho(j) / p%rho(i)) * p%x(1, j)
         else
           part_i = a(:, i)
           part_j = a(:, j)
         end if
         if (use_artificial) then
           f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
-          part_i = part_i + f_n * p%artificial(:, i)
-          part_j = part_j + f_n * p%artificial(:, j)
+          if (p%axisymmetric) then
+            part_i = part_i + f_n * p%artificial(:, i) * p%x(1, i)
+            part_j = part_j + f_n * p%artificial(:, j) * p%x(1, j)
+          else
+            part_i = part_i + f_n * p%artificial(:, i)
+            part_j = part_j + f_n * p%artificial(:, j)
+          end if
         end if
         bracket = part_i + part_j
         grad(1:dim) = pairs%gradient_factor(k) * (p%x(1:dim, i) - p%x(1:dim, j))
@@ -118,7 +126,7 @@ contains
             v_j(1:dim) = p%v(1:dim, i) + dot_product(p%v(1:dim, j) - p%v(1:dim, i), n_j(1:dim)) * n_j(1:dim)
             acc_pair = 0.0_dp
             call drop_shear(bracket, n_j)
-            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de)
+            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, hoop_q=wall_q)
             push = dot_product(acc_pair(1:dim), n_j(1:dim))
             wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
             call add_contact(push, n_j, p%wall_friction(j), p%v(:, j), dim, contact)
@@ -126,9 +134,10 @@ contains
           end if
         end if
         if (corrected) then
-          call add_pair(i, j, p%v(1:dim, j), part_i, grad(1:dim), p, sph, dim, acc, de, part_j, grad_j(1:dim))
+          call add_pair(i, j, p%v(1:dim, j), part_i, grad(1:dim), p, sph, dim, acc, de, part_j, grad_j(1:dim), &
+            hoop_q=hoop_q)
         else
-          call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de)
+          call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de, hoop_q=hoop_q)
         end if
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
@@ -141,14 +150,20 @@ contains
           v_j(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim)
           a_j = mirror_tensor(wall, a(:, j))
           if (p%axisymmetric) then
-            bracket = a(:, i) * (p%rho(i) / p%rho(j)) + a_j * (p%rho(j) / p%rho(i))
+            ! the image's radius is signed: across the axis r sigma continues as an odd function
+            r_image = x_image(wall, p%x(1:dim, j), dim)
+            bracket = a(:, i) * (p%rho(i) / p%rho(j)) * p%x(1, i) + a_j * (p%rho(j) / p%rho(i)) * r_image(1)
           else
             bracket = a(:, i) + a_j
           end if
           if (use_artificial) then
             r_j = mirror_tensor(wall, p%artificial(:, j))
             f_n = (wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
-            bracket = bracket + f_n * (p%artificial(:, i) + r_j)
+            if (p%axisymmetric) then
+              bracket = bracket + f_n * (p%artificial(:, i) * p%x(1, i) + r_j * r_image(1))
+            else
+              bracket = bracket + f_n * (p%artificial(:, i) + r_j)
+            end if
           end if
           if (p%has_walls) then
             if (p%ptype(j) == type_virtual) then
@@ -159,7 +174,7 @@ contains
               acc_pair = 0.0_dp
               call drop_shear(bracket, n_j)
               call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, &
-                image_of_x=x_image(wall, p%x(1:dim, j), dim))
+                image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=wall_q)
               push = dot_product(acc_pair(1:dim), n_j(1:dim))
               wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
               call add_contact(push, n_j, p%wall_friction(j), mirror_vector(wall, p%v(1:dim, j), dim), dim, &
@@ -168,12 +183,15 @@ contains
             end if
           end if
           call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc, de, &
-            image_of_x=x_image(wall, p%x(1:dim, j), dim))
+            image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=hoop_q)
         end associate
       end do
       ! A wall only pushes: if on balance its pairs would pull the particle, it lets go.
-      if (contact(1) > 0.0_dp) acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
-      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact)
+      if (contact(1) > 0.0_dp) then
+        acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
+        hoop_q = hoop_q + wall_q
+      end if
+      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact, hoop_q)
       p%a(1:dim, i) = acc(1:dim) + gravity(1:dim)
       p%de(i) = de
       if (p%has_walls) call finish_contacts(i, dim, contact, p)
@@ -223,40 +241,44 @@ contains
     bracket = [b(1, 1), b(2, 2), b(3, 3), b(1, 2), b(2, 3), b(3, 1)]
   end subroutine drop_shear
 
-  !> Axisymmetric rings (r, z): rho holds eta = 2 pi r rho, and the pair bracket is
-  !> (sigma_i + sigma_j) / (eta_i eta_j), so that m_j times it is A_j (sigma_i + sigma_j) / eta_i
-  !> with the cell area A_j = m_j / eta_j: the planar sum is (1/eta) div sigma and vanishes for a
-  !> uniform stress on a uniform lattice also next to the axis (the sigma/eta^2 form of the
-  !> cartesian code would leave an error of order (h/r)^3 there). The ring's acceleration is
-  !> (1/rho) div sigma = 2 pi r (planar sum), and
-  !> div sigma in cylindrical coordinates adds (sigma_rr - sigma_thth)/r to the radial and
-  !> sigma_rz / r to the axial component (Petschek & Libersky 1993 write the same equations with
-  !> the hoop stress); the energy rate
-  !> adds the hoop work sigma_thth u_r / (rho r). The pressure cancels in the radial hoop term.
+  !> Axisymmetric rings (r, z): rho holds eta = 2 pi r rho, A_j = m_j / eta_j is a ring's cell
+  !> area and V_i = 2 pi r_i A_i its volume. The strain rate that drives the stress and the
+  !> density (velocity_gradient) is the planar L_i = sum_j A_j (v_j - v_i) (x) grad_i W_ij plus
+  !> the hoop rate k_i u_r,i / r_i (k_i = p%hoop_factor, the radial first moment of the same sums:
+  !> k = 1 for a linear u_r exactly where the planar gradient is exact). The momentum equation is
+  !> the exact adjoint of that strain rate: with the internal power sum_i V_i sigma_i : D_i,
+  !>   dv_i/dt = 2 pi sum_j m_j (r_i sigma_i + r_j sigma_j) / (eta_i eta_j) grad_i W_ij
+  !>             - 2 pi k_i sigma_thth,i / eta_i e_r,
+  !> the continuum (1 / (rho r)) [div_rz(r sigma) - sigma_thth e_r] = div sigma / rho, the form
+  !> a Lagrangian gives (Garcia-Senz et al. 2009 for a gas: the hoop term 2 pi P / eta). The
+  !> pair force is antisymmetric and the energy rate adds the hoop work 2 pi k sigma_thth u_r /
+  !> eta, so kinetic plus internal energy, and the axial momentum, are conserved by the sums. A
+  !> uniform isotropic stress gives sum_j A_j (r_i + r_j) grad W - k e_r = 2 r_i sum_j A_j grad W:
+  !> no force wherever the planar lattice sum vanishes, also next to the axis (its images carry
+  !> signed radii). The earlier form, 2 pi r_i (planar sum of (sigma_i + sigma_j)) plus the
+  !> deviatoric (s_rr - s_thth) / r, is exact for uniform states too but weights each pair by
+  !> r_i alone: its pair force is not antisymmetric and the power residual
+  !> pi m_i m_j (r_i - r_j) (v_i + v_j) . B_ij grad W is no velocity gradient (it is linear in
+  !> the velocity itself), which fed the energy growth of the axisymmetric Taylor bar.
   !> Stress storage (xx, yy, zz, ...) is (rr, zz, thth, ...).
-  pure subroutine add_hoop_terms(i, p, acc, de, contact)
+  pure subroutine add_hoop_terms(i, p, acc, de, contact, viscous_q)
     integer, intent(in) :: i
     type(particles_t), intent(in) :: p
     real(dp), intent(inout) :: acc(3), de, contact(9)
+    real(dp), intent(in) :: viscous_q
     real(dp), parameter :: two_pi = 2.0_dp * acos(-1.0_dp)
-    real(dp) :: r, scale, s_rr, s_thth, s_rz
+    real(dp) :: sigma_thth
 
-    r = p%x(1, i)
-    scale = two_pi * r
-    acc(1:2) = scale * acc(1:2)
-    de = scale * de
-    contact(1) = scale * contact(1)
-    s_rr = 0.0_dp
-    s_thth = 0.0_dp
-    s_rz = 0.0_dp
-    if (p%strength) then
-      s_rr = p%stress(1, i)
-      s_thth = p%stress(3, i)
-      s_rz = p%stress(4, i)
-    end if
-    acc(1) = acc(1) + two_pi * (s_rr - s_thth) / p%rho(i)
-    acc(2) = acc(2) + two_pi * s_rz / p%rho(i)
-    de = de + two_pi * (s_thth - p%p(i)) * p%v(1, i) / p%rho(i)
+    acc(1:2) = two_pi * acc(1:2)
+    de = two_pi * de
+    contact(1) = two_pi * contact(1)
+    sigma_thth = -p%p(i)
+    if (p%strength) sigma_thth = sigma_thth + p%stress(3, i)
+    acc(1) = acc(1) - two_pi * p%hoop_factor(i) * sigma_thth / p%rho(i)
+    de = de + two_pi * p%hoop_factor(i) * sigma_thth * p%v(1, i) / p%rho(i)
+    ! the artificial viscosity's hoop term (add_pair) and its work
+    acc(1) = acc(1) + two_pi * viscous_q
+    de = de - two_pi * viscous_q * p%v(1, i)
   end subroutine add_hoop_terms
 
 
@@ -264,7 +286,7 @@ contains
   !> particle j, or its mirror image (then v_j and x are the image's).
   !> With `bracket_j` and `grad_j` (the corrected form), `bracket` is i's part acting through
   !> `grad` and `bracket_j` j's part through `grad_j`; the viscous term is split between them.
-  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, bracket_j, grad_j, image_of_x)
+  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, bracket_j, grad_j, image_of_x, hoop_q)
     integer, intent(in) :: i, j, dim
     real(dp), intent(in) :: v_j(dim), grad(dim)
     real(dp), intent(inout) :: bracket(6)
@@ -273,7 +295,8 @@ contains
     real(dp), intent(inout) :: acc(3), de
     real(dp), intent(in), optional :: bracket_j(6), grad_j(dim)
     real(dp), intent(in), optional :: image_of_x(dim)
-    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3), other(6)
+    real(dp), intent(inout), optional :: hoop_q
+    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3), other(6), g_r
 
     if (present(image_of_x)) then
       x_ij(1:dim) = p%x(1:dim, i) - image_of_x
@@ -286,9 +309,21 @@ contains
       h_ij = 0.5_dp * (p%h(i) + p%h(j))
       mu = h_ij * vr / (dot_product(x_ij(1:dim), x_ij(1:dim)) + sph%eta**2 * h_ij * h_ij)
       if (p%axisymmetric) then
-        ! rho holds eta = 2 pi r rho: scale as the stress bracket, rho_ij / (eta_i eta_j)
+        ! rho holds eta = 2 pi r rho: scale as the stress bracket, rho_ij / (eta_i eta_j), with
+        ! the pair's mean radius (r_i + r_j) / 2 (an image's unsigned: the pair force stays
+        ! antisymmetric and dissipative). Its radial part (r_j - r_i) / 2 is taken back by a hoop
+        ! term, so that a uniform Pi gives no force (a viscous pressure has none in div sigma);
+        ! add_hoop_terms does the same work in the energy rate.
         pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) * &
-          0.5_dp * (true_density(p, i) + true_density(p, j)) / (p%rho(i) * p%rho(j))
+          0.5_dp * (true_density(p, i) + true_density(p, j)) / (p%rho(i) * p%rho(j)) * &
+          0.5_dp * (p%x(1, i) + p%x(1, j))
+        if (present(bracket_j)) then
+          g_r = 0.5_dp * (grad(1) + grad_j(1))
+        else
+          g_r = grad(1)
+        end if
+        if (present(hoop_q)) hoop_q = hoop_q + p%mass(j) * pi_ij * (p%x(1, j) - p%x(1, i)) / &
+          (p%x(1, i) + p%x(1, j)) * g_r
       else
         pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
       end if
@@ -355,7 +390,7 @@ contains
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, nb
     real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), gw(3), weight, inverse(3, 3), n(3)
-    real(dp) :: fit(9, 9), basis(9), divergence
+    real(dp) :: fit(9, 9), basis(9), divergence, moment_r
     logical :: invertible, quadratic_i
 
     dim = p%dim
@@ -364,13 +399,14 @@ contains
     dx = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, correction, nb, continuity) &
     !$omp private(i, j, k, grad, moment, dv, dx, gw, weight, inverse, invertible, n, fit, basis, quadratic_i, &
-    !$omp divergence) &
+    !$omp divergence, moment_r) &
     !$omp schedule(static)
     do i = 1, p%n
       grad = 0.0_dp
       moment = 0.0_dp
       quadratic_i = .false.
       divergence = 0.0_dp
+      moment_r = 0.0_dp
       if (correction /= correction_none) p%correction_order(i) = correction_none
       if (p%has_walls) then
         if (p%ptype(i) == type_virtual) then
@@ -412,6 +448,7 @@ contains
         ! grad_i W_ij = gradient_factor (x_i - x_j)
         gw(1:dim) = -pairs%gradient_factor(k) * dx(1:dim)
         if (continuity) divergence = divergence + continuity_weight(p, j) * dot_product(dv(1:dim), gw(1:dim))
+        moment_r = moment_r + weight * dx(1) * gw(1)
         if (quadratic_i) gw(1:dim) = &
           quadratic_gradient(p%grad_correction(1:dim, 1:nb, i), dx(1:dim) / p%h(i), pairs%w(k), dim)
         call add_dyad(grad, weight, dv, gw, dim)
@@ -433,6 +470,7 @@ contains
         end associate
         gw(1:dim) = wall_pairs%dwdx(1:dim, k)
         if (continuity) divergence = divergence + continuity_weight(p, j) * dot_product(dv(1:dim), gw(1:dim))
+        moment_r = moment_r + weight * dx(1) * gw(1)
         if (quadratic_i) gw(1:dim) = &
           quadratic_gradient(p%grad_correction(1:dim, 1:nb, i), dx(1:dim) / p%h(i), wall_pairs%w(k), dim)
         call add_dyad(grad, weight, dv, gw, dim)
@@ -446,11 +484,19 @@ contains
           p%correction_order(i) = correction_linear
         end if
       end if
-      ! a ring: the hoop strain rate u_r / r (thesis Eq. 19), with no rotation about the axis
-      if (p%axisymmetric) grad(3, 3) = p%v(1, i) / p%x(1, i)
+      ! a ring: the hoop strain rate k u_r / r (thesis Eq. 19 with the first moment k of the
+      ! planar sums, 1 where they are corrected; add_hoop_terms), no rotation about the axis
+      if (p%axisymmetric) then
+        p%hoop_factor(i) = moment_r
+        if (correction /= correction_none) then
+          if (p%correction_order(i) /= correction_none) p%hoop_factor(i) = 1.0_dp
+        end if
+        grad(3, 3) = p%hoop_factor(i) * p%v(1, i) / p%x(1, i)
+      end if
       p%grad_v(:, :, i) = grad
       if (continuity) then
-        if (p%axisymmetric) divergence = divergence * p%rho(i)
+        ! rings: d eta/dt = eta (d rho/dt / rho + u_r / r), the hoop rate as in grad(3, 3)
+        if (p%axisymmetric) divergence = p%rho(i) * (divergence - (1.0_dp - p%hoop_factor(i)) * p%v(1, i) / p%x(1, i))
         p%drho(i) = -divergence
       end if
     end do

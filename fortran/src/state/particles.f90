@@ -45,6 +45,10 @@ module particles
     !> Axisymmetric (r, z): each particle is a ring, and `rho` holds the density per unit area of
     !> the (r, z) plane, eta = 2 pi r rho, so the planar SPH sums apply to it (true_density).
     logical :: axisymmetric = .false.
+    !> Rings: the radial first moment k_i = sum_j (m_j/eta_j) (r_j - r_i) dW_ij/dr_i of the planar
+    !> sums (1 where a gradient correction makes them exact). The hoop strain rate is
+    !> k_i u_r / r_i and the hoop force its adjoint (forces: velocity_gradient, add_hoop_terms).
+    real(dp), allocatable :: hoop_factor(:)
     ! Walls of virtual particles (zero-sized unless the case has them). A virtual particle has
     ! its wall's unit normal into the material, friction coefficient and opening time; a real
     ! particle next to a wall gets, at each evaluation, the normal force per unit mass the walls
@@ -68,7 +72,8 @@ contains
     p%dim = dim
     allocate (p%x(dim, n), p%v(dim, n), p%v_half(dim, n), p%a(dim, n), p%x_dot(dim, n))
     allocate (p%mass(n), p%rho(n), p%p(n), p%e(n), p%h(n), p%c(n))
-    allocate (p%e_half(n), p%rho_half(n), p%de(n), p%drho(n))
+    allocate (p%e_half(n), p%rho_half(n), p%de(n), p%drho(n), p%hoop_factor(n))
+    p%hoop_factor = 1.0_dp
     allocate (p%id(n), p%ptype(n), p%material(n))
     p%strength = strength
     n_solid = 0
@@ -137,6 +142,7 @@ contains
     p%rho_half = p%rho_half(order)
     p%de = p%de(order)
     p%drho = p%drho(order)
+    p%hoop_factor = p%hoop_factor(order)
     p%id = p%id(order)
     p%ptype = p%ptype(order)
     p%material = p%material(order)
