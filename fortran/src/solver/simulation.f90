@@ -203,7 +203,6 @@ contains
       return
     end if
 
-    call energy_diagnostic(sim, dt)
     t0 = clock()
     continuity = sim%case%sph%density == density_continuity
     if (sim%case%run%damping > 0.0_dp .and. (sim%case%run%damping_time <= 0.0_dp .or. &
@@ -232,50 +231,6 @@ contains
       call write_frame(sim, error)
     end if
   end subroutine take_step
-
-  !> TEMPORARY diagnostic (env SPH_ENERGY_DIAG): integral of the semi-discrete energy rate
-  !> sum m (v.a + de), of the stress power sum V sigma:D and of sum m de, split at r < 2 h.
-  subroutine energy_diagnostic(sim, dt)
-    type(simulation_t), intent(in) :: sim
-    real(dp), intent(in) :: dt
-    real(dp), save :: acc(6) = 0.0_dp
-    logical, save :: checked = .false., on = .false.
-    integer :: i, k, dim, st
-    real(dp) :: rate, vol, power, dd(3, 3), sig(3, 3)
-    character(len=8) :: val
-
-    if (.not. checked) then
-      call get_environment_variable('SPH_ENERGY_DIAG', val, status=st)
-      on = st == 0
-      checked = .true.
-    end if
-    if (.not. on) return
-    dim = sim%p%dim
-    associate (p => sim%p)
-      do i = 1, p%n
-        if (p%ptype(i) /= 1) cycle
-        rate = p%mass(i) * (dot_product(p%v(1:dim, i), p%a(1:dim, i)) + p%de(i))
-        power = 0.0_dp
-        if (p%strength) then
-          vol = p%mass(i) / true_density(p, i)
-          dd = 0.5_dp * (p%grad_v(:, :, i) + transpose(p%grad_v(:, :, i)))
-          sig = reshape([p%stress(1, i), p%stress(4, i), p%stress(6, i), p%stress(4, i), p%stress(2, i), &
-            p%stress(5, i), p%stress(6, i), p%stress(5, i), p%stress(3, i)], [3, 3])
-          do k = 1, 3
-            sig(k, k) = sig(k, k) - p%p(i)
-          end do
-          power = vol * sum(sig * dd)
-        end if
-        k = 0
-        if (p%x(1, i) < 2.0_dp * p%h(i)) k = 3
-        acc(k + 1) = acc(k + 1) + dt * rate
-        acc(k + 2) = acc(k + 2) + dt * p%mass(i) * p%de(i)
-        acc(k + 3) = acc(k + 3) + dt * power
-      end do
-    end associate
-    if (mod(sim%step, 200) == 0) write (*, '(a, es11.3, a, 6es12.4)') 'EDIAG t=', sim%time, &
-      ' int(vdota+de) int(mde) int(VsD) far | near axis:', acc
-  end subroutine energy_diagnostic
 
   !> Dynamic relaxation: a -= c v for the material particles (walls follow their prescription).
   subroutine damp(p, c)
