@@ -53,7 +53,7 @@ contains
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
     real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3), acc_pair(3), n_j(3), push
-    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), r_image(3), hoop_q, wall_q
+    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), r_image(3)
     logical :: use_artificial, corrected
 
     dim = p%dim
@@ -71,15 +71,13 @@ contains
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, a, w_ref, dim, use_artificial, gravity, &
     !$omp corrected) private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, &
-    !$omp wall_acc, part_i, part_j, grad_j, d_ij, r_image, hoop_q, wall_q) &
+    !$omp wall_acc, part_i, part_j, grad_j, d_ij, r_image) &
     !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
       de = 0.0_dp
       contact = 0.0_dp
       wall_acc = 0.0_dp
-      hoop_q = 0.0_dp
-      wall_q = 0.0_dp
       if (p%has_walls) then
         if (p%ptype(i) == type_virtual) then
           p%a(:, i) = 0.0_dp
@@ -90,9 +88,10 @@ contains
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         if (p%axisymmetric) then
-          ! rings: r_i sigma_i / (eta_i eta_j) + r_j sigma_j / (eta_i eta_j) (add_hoop_terms)
-          part_i = a(:, i) * (p%rho(i) / p%rho(j)) * p%x(1, i)
-          part_j = a(:, j) * (p%rho(j) / p%rho(i)) * p%x(1, j)
+          ! rings: (r_j sigma_i + r_i sigma_j) / (eta_i eta_j), the adjoint of velocity_gradient's
+          ! ring weights A_j r_j / r_i (add_hoop_terms)
+          part_i = a(:, i) * (p%rho(i) / p%rho(j)) * p%x(1, j)
+          part_j = a(:, j) * (p%rho(j) / p%rho(i)) * p%x(1, i)
         else
           part_i = a(:, i)
           part_j = a(:, j)
@@ -100,8 +99,8 @@ contains
         if (use_artificial) then
           f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
           if (p%axisymmetric) then
-            part_i = part_i + f_n * p%artificial(:, i) * p%x(1, i)
-            part_j = part_j + f_n * p%artificial(:, j) * p%x(1, j)
+            part_i = part_i + f_n * p%artificial(:, i) * p%x(1, j)
+            part_j = part_j + f_n * p%artificial(:, j) * p%x(1, i)
           else
             part_i = part_i + f_n * p%artificial(:, i)
             part_j = part_j + f_n * p%artificial(:, j)
@@ -126,7 +125,7 @@ contains
             v_j(1:dim) = p%v(1:dim, i) + dot_product(p%v(1:dim, j) - p%v(1:dim, i), n_j(1:dim)) * n_j(1:dim)
             acc_pair = 0.0_dp
             call drop_shear(bracket, n_j)
-            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, hoop_q=wall_q)
+            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de)
             push = dot_product(acc_pair(1:dim), n_j(1:dim))
             wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
             call add_contact(push, n_j, p%wall_friction(j), p%v(:, j), dim, contact)
@@ -134,10 +133,9 @@ contains
           end if
         end if
         if (corrected) then
-          call add_pair(i, j, p%v(1:dim, j), part_i, grad(1:dim), p, sph, dim, acc, de, part_j, grad_j(1:dim), &
-            hoop_q=hoop_q)
+          call add_pair(i, j, p%v(1:dim, j), part_i, grad(1:dim), p, sph, dim, acc, de, part_j, grad_j(1:dim))
         else
-          call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de, hoop_q=hoop_q)
+          call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de)
         end if
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
@@ -152,7 +150,7 @@ contains
           if (p%axisymmetric) then
             ! the image's radius is signed: across the axis r sigma continues as an odd function
             r_image = x_image(wall, p%x(1:dim, j), dim)
-            bracket = a(:, i) * (p%rho(i) / p%rho(j)) * p%x(1, i) + a_j * (p%rho(j) / p%rho(i)) * r_image(1)
+            bracket = a(:, i) * (p%rho(i) / p%rho(j)) * r_image(1) + a_j * (p%rho(j) / p%rho(i)) * p%x(1, i)
           else
             bracket = a(:, i) + a_j
           end if
@@ -160,7 +158,7 @@ contains
             r_j = mirror_tensor(wall, p%artificial(:, j))
             f_n = (wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
             if (p%axisymmetric) then
-              bracket = bracket + f_n * (p%artificial(:, i) * p%x(1, i) + r_j * r_image(1))
+              bracket = bracket + f_n * (p%artificial(:, i) * r_image(1) + r_j * p%x(1, i))
             else
               bracket = bracket + f_n * (p%artificial(:, i) + r_j)
             end if
@@ -174,7 +172,7 @@ contains
               acc_pair = 0.0_dp
               call drop_shear(bracket, n_j)
               call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, &
-                image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=wall_q)
+                image_of_x=x_image(wall, p%x(1:dim, j), dim))
               push = dot_product(acc_pair(1:dim), n_j(1:dim))
               wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
               call add_contact(push, n_j, p%wall_friction(j), mirror_vector(wall, p%v(1:dim, j), dim), dim, &
@@ -182,16 +180,19 @@ contains
               cycle
             end if
           end if
+          if (p%axisymmetric) then
+            if (r_image(1) < 0.0_dp) then
+              acc_pair(1:dim) = p%mass(j) * tensor_times(bracket, grad(1:dim), dim)
+              de = de - 0.5_dp * dot_product(p%v(1:dim, i) + v_j(1:dim), acc_pair(1:dim))
+            end if
+          end if
           call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc, de, &
-            image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=hoop_q)
+            image_of_x=x_image(wall, p%x(1:dim, j), dim))
         end associate
       end do
       ! A wall only pushes: if on balance its pairs would pull the particle, it lets go.
-      if (contact(1) > 0.0_dp) then
-        acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
-        hoop_q = hoop_q + wall_q
-      end if
-      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact, hoop_q)
+      if (contact(1) > 0.0_dp) acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
+      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact)
       p%a(1:dim, i) = acc(1:dim) + gravity(1:dim)
       p%de(i) = de
       if (p%has_walls) call finish_contacts(i, dim, contact, p)
@@ -242,30 +243,40 @@ contains
   end subroutine drop_shear
 
   !> Axisymmetric rings (r, z): rho holds eta = 2 pi r rho, A_j = m_j / eta_j is a ring's cell
-  !> area and V_i = 2 pi r_i A_i its volume. The strain rate that drives the stress and the
-  !> density (velocity_gradient) is the planar L_i = sum_j A_j (v_j - v_i) (x) grad_i W_ij plus
-  !> the hoop rate k_i u_r,i / r_i (k_i = p%hoop_factor, the radial first moment of the same sums:
-  !> k = 1 for a linear u_r exactly where the planar gradient is exact). The momentum equation is
-  !> the exact adjoint of that strain rate: with the internal power sum_i V_i sigma_i : D_i,
-  !>   dv_i/dt = 2 pi sum_j m_j (r_i sigma_i + r_j sigma_j) / (eta_i eta_j) grad_i W_ij
+  !> area and V_i = 2 pi r_i A_i its volume. The strain rate that drives the stress
+  !> (velocity_gradient) is D_i = sum_j A_j (r_j / r_i) (v_j - v_i) (x) grad_i W_ij over the
+  !> particle neighbours (the planar gradient of r v, less v_i times that of r, over r_i: exact
+  !> for a linear v wherever the planar sums are), the images' terms with the weights A_j, plus the
+  !> hoop rate k_i u_r,i / r_i (k_i = p%hoop_factor, the radial first moment sum_j A_j (r_j - r_i)
+  !> dW_ij/dr_i of the planar sums, images at their signed radius; 1 with a gradient correction).
+  !> The momentum equation is the adjoint of that strain rate for the internal power
+  !> sum_i V_i sigma_i : D_i:
+  !>   dv_i/dt = 2 pi sum_j m_j (r_j sigma_i + r_i sigma_j) / (eta_i eta_j) grad_i W_ij
+  !>             + 2 pi sum_j' m_j (r_i sigma_i + r_j' sigma_j') / (eta_i eta_j) grad_i W_ij'
   !>             - 2 pi k_i sigma_thth,i / eta_i e_r,
-  !> the continuum (1 / (rho r)) [div_rz(r sigma) - sigma_thth e_r] = div sigma / rho, the form
-  !> a Lagrangian gives (Garcia-Senz et al. 2009 for a gas: the hoop term 2 pi P / eta). The
-  !> pair force is antisymmetric and the energy rate adds the hoop work 2 pi k sigma_thth u_r /
-  !> eta, so kinetic plus internal energy, and the axial momentum, are conserved by the sums. A
-  !> uniform isotropic stress gives sum_j A_j (r_i + r_j) grad W - k e_r = 2 r_i sum_j A_j grad W:
-  !> no force wherever the planar lattice sum vanishes, also next to the axis (its images carry
-  !> signed radii). The earlier form, 2 pi r_i (planar sum of (sigma_i + sigma_j)) plus the
-  !> deviatoric (s_rr - s_thth) / r, is exact for uniform states too but weights each pair by
-  !> r_i alone: its pair force is not antisymmetric and the power residual
-  !> pi m_i m_j (r_i - r_j) (v_i + v_j) . B_ij grad W is no velocity gradient (it is linear in
-  !> the velocity itself), which fed the energy growth of the axisymmetric Taylor bar.
+  !> (j' an image, r_j' its signed radius: r sigma continues across the axis as an odd function),
+  !> the continuum (1 / (rho r)) [div_rz(r sigma) - sigma_thth e_r] = div sigma / rho. The
+  !> particle pair force is antisymmetric and the energy rate adds the hoop work
+  !> 2 pi k sigma_thth u_r / eta, so kinetic plus internal energy are conserved by the particle
+  !> sums (the images' signed radius is exact for uniform states, not an adjoint). A uniform
+  !> isotropic stress gives sum_j A_j (r_i + r_j) grad W - k e_r = 2 r_i sum_j A_j grad W: no force
+  !> wherever the planar lattice sum vanishes, also next to the axis.
+  !> Why r_j sigma_i + r_i sigma_j and not r_i sigma_i + r_j sigma_j (antisymmetric as well, and
+  !> the adjoint of the weights A_j): the radial force of the latter is
+  !> [sum_j A_j r_j sigma_j dW/dr - k sigma_i] / (rho r_i) + ..., a ring's own hoop stress against
+  !> its neighbours' stresses, so a stress difference between neighbours pushes with 1 / r. In the
+  !> lab silo (Krieg, tension cut-off) a ring at the axis whose pressure is cut to zero during
+  !> the settling rebound was pushed at k p / (rho r) ~ 200 m/s2 and the axis column went unstable
+  !> (rings at p = 0, 14 kPa elsewhere, the discharge stalled). Here the 1 / r part is the ring's
+  !> own k (sigma_rr - sigma_thth) / (rho r), the deviatoric hoop term of the earlier form
+  !> 2 pi r_i (planar sum of (sigma_i + sigma_j)) + (s_rr - s_thth) / r, whose pair force was
+  !> not antisymmetric (its power residual pi m_i m_j (r_i - r_j) (v_i + v_j) . B_ij grad W fed
+  !> the energy growth of the axisymmetric Taylor bar).
   !> Stress storage (xx, yy, zz, ...) is (rr, zz, thth, ...).
-  pure subroutine add_hoop_terms(i, p, acc, de, contact, viscous_q)
+  pure subroutine add_hoop_terms(i, p, acc, de, contact)
     integer, intent(in) :: i
     type(particles_t), intent(in) :: p
     real(dp), intent(inout) :: acc(3), de, contact(9)
-    real(dp), intent(in) :: viscous_q
     real(dp), parameter :: two_pi = 2.0_dp * acos(-1.0_dp)
     real(dp) :: sigma_thth
 
@@ -276,9 +287,6 @@ contains
     if (p%strength) sigma_thth = sigma_thth + p%stress(3, i)
     acc(1) = acc(1) - two_pi * p%hoop_factor(i) * sigma_thth / p%rho(i)
     de = de + two_pi * p%hoop_factor(i) * sigma_thth * p%v(1, i) / p%rho(i)
-    ! the artificial viscosity's hoop term (add_pair) and its work
-    acc(1) = acc(1) + two_pi * viscous_q
-    de = de - two_pi * viscous_q * p%v(1, i)
   end subroutine add_hoop_terms
 
 
@@ -286,7 +294,7 @@ contains
   !> particle j, or its mirror image (then v_j and x are the image's).
   !> With `bracket_j` and `grad_j` (the corrected form), `bracket` is i's part acting through
   !> `grad` and `bracket_j` j's part through `grad_j`; the viscous term is split between them.
-  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, bracket_j, grad_j, image_of_x, hoop_q)
+  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, bracket_j, grad_j, image_of_x)
     integer, intent(in) :: i, j, dim
     real(dp), intent(in) :: v_j(dim), grad(dim)
     real(dp), intent(inout) :: bracket(6)
@@ -295,8 +303,7 @@ contains
     real(dp), intent(inout) :: acc(3), de
     real(dp), intent(in), optional :: bracket_j(6), grad_j(dim)
     real(dp), intent(in), optional :: image_of_x(dim)
-    real(dp), intent(inout), optional :: hoop_q
-    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3), other(6), g_r
+    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3), other(6)
 
     if (present(image_of_x)) then
       x_ij(1:dim) = p%x(1:dim, i) - image_of_x
@@ -310,20 +317,14 @@ contains
       mu = h_ij * vr / (dot_product(x_ij(1:dim), x_ij(1:dim)) + sph%eta**2 * h_ij * h_ij)
       if (p%axisymmetric) then
         ! rho holds eta = 2 pi r rho: scale as the stress bracket, rho_ij / (eta_i eta_j), with
-        ! the pair's mean radius (r_i + r_j) / 2 (an image's unsigned: the pair force stays
-        ! antisymmetric and dissipative). Its radial part (r_j - r_i) / 2 is taken back by a hoop
-        ! term, so that a uniform Pi gives no force (a viscous pressure has none in div sigma);
-        ! add_hoop_terms does the same work in the energy rate.
+        ! the pair's mean radius (r_i + r_j) / 2 (an image's unsigned): the pair force is
+        ! antisymmetric and its work, all of it in de, never positive. The viscous stress is
+        ! planar (no hoop component): a hoop term -Pi / r driven by the planar approach would
+        ! push rings outward while they converge on the axis, work not bounded by the pair
+        ! dissipation; it held the lab silo's funnel flow above the opened outlet.
         pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) * &
           0.5_dp * (true_density(p, i) + true_density(p, j)) / (p%rho(i) * p%rho(j)) * &
           0.5_dp * (p%x(1, i) + p%x(1, j))
-        if (present(bracket_j)) then
-          g_r = 0.5_dp * (grad(1) + grad_j(1))
-        else
-          g_r = grad(1)
-        end if
-        if (present(hoop_q)) hoop_q = hoop_q + p%mass(j) * pi_ij * (p%x(1, j) - p%x(1, i)) / &
-          (p%x(1, i) + p%x(1, j)) * g_r
       else
         pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
       end if
@@ -449,6 +450,10 @@ contains
         gw(1:dim) = -pairs%gradient_factor(k) * dx(1:dim)
         if (continuity) divergence = divergence + continuity_weight(p, j) * dot_product(dv(1:dim), gw(1:dim))
         moment_r = moment_r + weight * dx(1) * gw(1)
+        ! rings: A_j r_j / r_i, the weights whose adjoint is momentum_and_energy's pair bracket
+        ! (add_hoop_terms); the linear correction's moment uses them too. (The quadratic fit
+        ! keeps A_j W: exact for a linear v where no mirror image is within reach.)
+        if (p%axisymmetric) weight = weight * p%x(1, j) / p%x(1, i)
         if (quadratic_i) gw(1:dim) = &
           quadratic_gradient(p%grad_correction(1:dim, 1:nb, i), dx(1:dim) / p%h(i), pairs%w(k), dim)
         call add_dyad(grad, weight, dv, gw, dim)
@@ -471,6 +476,7 @@ contains
         gw(1:dim) = wall_pairs%dwdx(1:dim, k)
         if (continuity) divergence = divergence + continuity_weight(p, j) * dot_product(dv(1:dim), gw(1:dim))
         moment_r = moment_r + weight * dx(1) * gw(1)
+        if (p%axisymmetric) weight = weight * (p%x(1, i) + dx(1)) / p%x(1, i)
         if (quadratic_i) gw(1:dim) = &
           quadratic_gradient(p%grad_correction(1:dim, 1:nb, i), dx(1:dim) / p%h(i), wall_pairs%w(k), dim)
         call add_dyad(grad, weight, dv, gw, dim)
