@@ -246,19 +246,20 @@ contains
   !> area and V_i = 2 pi r_i A_i its volume. The strain rate that drives the stress
   !> (velocity_gradient) is D_i = sum_j A_j (r_j / r_i) (v_j - v_i) (x) grad_i W_ij over the
   !> particle neighbours (the planar gradient of r v, less v_i times that of r, over r_i: exact
-  !> for a linear v wherever the planar sums are), the images' terms with the weights A_j, plus the
+  !> for a linear v wherever the planar sums are; an image at its signed radius r_j'), plus the
   !> hoop rate k_i u_r,i / r_i (k_i = p%hoop_factor, the radial first moment sum_j A_j (r_j - r_i)
   !> dW_ij/dr_i of the planar sums, images at their signed radius; 1 with a gradient correction).
   !> The momentum equation is the adjoint of that strain rate for the internal power
   !> sum_i V_i sigma_i : D_i:
   !>   dv_i/dt = 2 pi sum_j m_j (r_j sigma_i + r_i sigma_j) / (eta_i eta_j) grad_i W_ij
-  !>             + 2 pi sum_j' m_j (r_i sigma_i + r_j' sigma_j') / (eta_i eta_j) grad_i W_ij'
   !>             - 2 pi k_i sigma_thth,i / eta_i e_r,
-  !> (j' an image, r_j' its signed radius: r sigma continues across the axis as an odd function),
-  !> the continuum (1 / (rho r)) [div_rz(r sigma) - sigma_thth e_r] = div sigma / rho. The
-  !> particle pair force is antisymmetric and the energy rate adds the hoop work
-  !> 2 pi k sigma_thth u_r / eta, so kinetic plus internal energy are conserved by the particle
-  !> sums (the images' signed radius is exact for uniform states, not an adjoint). A uniform
+  !> (images j' with their signed radius r_j'), the continuum (1 / (rho r)) [div_rz(r sigma) -
+  !> sigma_thth e_r] = div sigma / rho. The particle pair force is antisymmetric and the energy
+  !> rate adds the hoop work 2 pi k sigma_thth u_r / eta, so kinetic plus internal energy are
+  !> conserved by the particle sums. Across the axis the signed radius (exact for uniform states)
+  !> is not an adjoint: the pairs (i, j') and (j, i') push alike instead of oppositely, so
+  !> momentum_and_energy books the whole work of such a pair's stress force into i's energy
+  !> rate (with the half split the 220 m/s Taylor bar drifted +3.8%; now +0.3%). A uniform
   !> isotropic stress gives sum_j A_j (r_i + r_j) grad W - k e_r = 2 r_i sum_j A_j grad W: no force
   !> wherever the planar lattice sum vanishes, also next to the axis.
   !> Why r_j sigma_i + r_i sigma_j and not r_i sigma_i + r_j sigma_j (antisymmetric as well, and
