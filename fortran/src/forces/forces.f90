@@ -53,7 +53,7 @@ contains
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
     real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3), acc_pair(3), n_j(3), push
-    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), r_image(3)
+    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), r_image(3), hoop_q, wall_q
     logical :: use_artificial, corrected
 
     dim = p%dim
@@ -71,13 +71,15 @@ contains
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, a, w_ref, dim, use_artificial, gravity, &
     !$omp corrected) private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, &
-    !$omp wall_acc, part_i, part_j, grad_j, d_ij, r_image) &
+    !$omp wall_acc, part_i, part_j, grad_j, d_ij, r_image, hoop_q, wall_q) &
     !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
       de = 0.0_dp
       contact = 0.0_dp
       wall_acc = 0.0_dp
+      hoop_q = 0.0_dp
+      wall_q = 0.0_dp
       if (p%has_walls) then
         if (p%ptype(i) == type_virtual) then
           p%a(:, i) = 0.0_dp
@@ -88,8 +90,7 @@ contains
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
         if (p%axisymmetric) then
-          ! rings: (r_j sigma_i + r_i sigma_j) / (eta_i eta_j), the adjoint of velocity_gradient's
-          ! ring weights A_j r_j / r_i (add_hoop_terms)
+          ! rings: (r_j sigma_i + r_i sigma_j) / (eta_i eta_j) (add_hoop_terms)
           part_i = a(:, i) * (p%rho(i) / p%rho(j)) * p%x(1, j)
           part_j = a(:, j) * (p%rho(j) / p%rho(i)) * p%x(1, i)
         else
@@ -125,7 +126,7 @@ contains
             v_j(1:dim) = p%v(1:dim, i) + dot_product(p%v(1:dim, j) - p%v(1:dim, i), n_j(1:dim)) * n_j(1:dim)
             acc_pair = 0.0_dp
             call drop_shear(bracket, n_j)
-            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de)
+            call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, hoop_q=wall_q)
             push = dot_product(acc_pair(1:dim), n_j(1:dim))
             wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
             call add_contact(push, n_j, p%wall_friction(j), p%v(:, j), dim, contact)
@@ -133,9 +134,10 @@ contains
           end if
         end if
         if (corrected) then
-          call add_pair(i, j, p%v(1:dim, j), part_i, grad(1:dim), p, sph, dim, acc, de, part_j, grad_j(1:dim))
+          call add_pair(i, j, p%v(1:dim, j), part_i, grad(1:dim), p, sph, dim, acc, de, part_j, grad_j(1:dim), &
+            hoop_q=hoop_q)
         else
-          call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de)
+          call add_pair(i, j, p%v(1:dim, j), bracket, grad(1:dim), p, sph, dim, acc, de, hoop_q=hoop_q)
         end if
       end do
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
@@ -172,7 +174,7 @@ contains
               acc_pair = 0.0_dp
               call drop_shear(bracket, n_j)
               call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, &
-                image_of_x=x_image(wall, p%x(1:dim, j), dim))
+                image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=wall_q)
               push = dot_product(acc_pair(1:dim), n_j(1:dim))
               wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
               call add_contact(push, n_j, p%wall_friction(j), mirror_vector(wall, p%v(1:dim, j), dim), dim, &
@@ -187,12 +189,15 @@ contains
             end if
           end if
           call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc, de, &
-            image_of_x=x_image(wall, p%x(1:dim, j), dim))
+            image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=hoop_q)
         end associate
       end do
       ! A wall only pushes: if on balance its pairs would pull the particle, it lets go.
-      if (contact(1) > 0.0_dp) acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
-      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact)
+      if (contact(1) > 0.0_dp) then
+        acc(1:dim) = acc(1:dim) + wall_acc(1:dim)
+        hoop_q = hoop_q + wall_q
+      end if
+      if (p%axisymmetric) call add_hoop_terms(i, p, acc, de, contact, hoop_q)
       p%a(1:dim, i) = acc(1:dim) + gravity(1:dim)
       p%de(i) = de
       if (p%has_walls) call finish_contacts(i, dim, contact, p)
@@ -243,27 +248,31 @@ contains
   end subroutine drop_shear
 
   !> Axisymmetric rings (r, z): rho holds eta = 2 pi r rho, A_j = m_j / eta_j is a ring's cell
-  !> area and V_i = 2 pi r_i A_i its volume. The strain rate that drives the stress
-  !> (velocity_gradient) is D_i = sum_j A_j (r_j / r_i) (v_j - v_i) (x) grad_i W_ij over the
-  !> particle neighbours (the planar gradient of r v, less v_i times that of r, over r_i: exact
-  !> for a linear v wherever the planar sums are; an image at its signed radius r_j'), plus the
-  !> hoop rate k_i u_r,i / r_i (k_i = p%hoop_factor, the radial first moment sum_j A_j (r_j - r_i)
-  !> dW_ij/dr_i of the planar sums, images at their signed radius; 1 with a gradient correction).
-  !> The momentum equation is the adjoint of that strain rate for the internal power
-  !> sum_i V_i sigma_i : D_i:
+  !> area and V_i = 2 pi r_i A_i its volume. The momentum equation is
   !>   dv_i/dt = 2 pi sum_j m_j (r_j sigma_i + r_i sigma_j) / (eta_i eta_j) grad_i W_ij
-  !>             - 2 pi k_i sigma_thth,i / eta_i e_r,
-  !> (images j' with their signed radius r_j'), the continuum (1 / (rho r)) [div_rz(r sigma) -
-  !> sigma_thth e_r] = div sigma / rho. The particle pair force is antisymmetric and the energy
-  !> rate adds the hoop work 2 pi k sigma_thth u_r / eta, so kinetic plus internal energy are
-  !> conserved by the particle sums. Across the axis the signed radius (exact for uniform states)
-  !> is not an adjoint: the pairs (i, j') and (j, i') push alike instead of oppositely, so
+  !>             - 2 pi k_i sigma_thth,i / eta_i e_r
+  !> (images j' at their signed radius r_j'; k_i = p%hoop_factor, the radial first moment
+  !> sum_j A_j (r_j - r_i) dW_ij/dr_i of the planar sums, 1 with a gradient correction), the
+  !> continuum (1 / (rho r)) [div_rz(r sigma) - sigma_thth e_r] = div sigma / rho. The particle
+  !> pair force is antisymmetric and the energy rate books its work (half to each) and the hoop
+  !> work 2 pi k sigma_thth u_r / eta, so kinetic plus booked internal energy are conserved by
+  !> the particle sums. Across the axis the signed radius (exact for uniform states) is not
+  !> antisymmetric: the pairs (i, j') and (j, i') push alike instead of oppositely, so
   !> momentum_and_energy books the whole work of such a pair's stress force into i's energy
-  !> rate (with the half split the 220 m/s Taylor bar drifted +3.8%; now +0.3%). A uniform
-  !> isotropic stress gives sum_j A_j (r_i + r_j) grad W - k e_r = 2 r_i sum_j A_j grad W: no force
-  !> wherever the planar lattice sum vanishes, also next to the axis.
-  !> Why r_j sigma_i + r_i sigma_j and not r_i sigma_i + r_j sigma_j (antisymmetric as well, and
-  !> the adjoint of the weights A_j): the radial force of the latter is
+  !> rate. A uniform isotropic stress gives sum_j A_j (r_i + r_j) grad W - k e_r
+  !> = 2 r_i sum_j A_j grad W: no force wherever the planar lattice sum vanishes, also next to
+  !> the axis.
+  !> The strain rate (velocity_gradient) is the planar SPH gradient with the cell areas,
+  !> D_i = sum_j A_j (v_j - v_i) (x) grad_i W_ij, plus the hoop rate k_i u_r,i / r_i. The exact
+  !> adjoint of the pair bracket above would be the weights A_j r_j / r_i, but those are
+  !> negative for the axis images (-1 for a ring's own image, -3 for the next one's): with them
+  !> the axis column of a static column in a cylinder (tests/test_axisymmetric.py) rang
+  !> radially at ~1 m/s, its rings at +-30 kPa against 2 kPa of weight. With A_j the stress
+  !> power sum_i V_i sigma_i : D_i differs from the pair work by
+  !> 2 pi A_i A_j (r_j - r_i) (sigma_i - sigma_j) : (v_i - v_j) (x) grad_i W_ij per pair, a
+  !> product of three neighbour differences (nil for uniform stress or rigid motion).
+  !> Why r_j sigma_i + r_i sigma_j and not r_i sigma_i + r_j sigma_j (the adjoint of the
+  !> weights A_j): the radial force of the latter is
   !> [sum_j A_j r_j sigma_j dW/dr - k sigma_i] / (rho r_i) + ..., a ring's own hoop stress against
   !> its neighbours' stresses, so a stress difference between neighbours pushes with 1 / r. In the
   !> lab silo (Krieg, tension cut-off) a ring at the axis whose pressure is cut to zero during
@@ -271,13 +280,21 @@ contains
   !> (rings at p = 0, 14 kPa elsewhere, the discharge stalled). Here the 1 / r part is the ring's
   !> own k (sigma_rr - sigma_thth) / (rho r), the deviatoric hoop term of the earlier form
   !> 2 pi r_i (planar sum of (sigma_i + sigma_j)) + (s_rr - s_thth) / r, whose pair force was
-  !> not antisymmetric (its power residual pi m_i m_j (r_i - r_j) (v_i + v_j) . B_ij grad W fed
-  !> the energy growth of the axisymmetric Taylor bar).
+  !> not antisymmetric (its power residual pi m_i m_j (r_i - r_j) (v_i + v_j) . B_ij grad W,
+  !> linear in the velocity itself, fed the energy growth of the axisymmetric Taylor bar).
+  !> The artificial viscosity (add_pair) is planar, weighted by the pair's mean radius. Its
+  !> radial part from (r_j - r_i) / 2, 2 pi q_i = 2 pi sum_j m_j Pi_ij (r_j - r_i) / (r_i + r_j)
+  !> dW_ij/dr_i, pulls rings toward the axis under a uniform Pi (about Pi k / (2 rho r)); the
+  !> viscous hoop stress viscous_q takes it back, but only as far as ring i's own hoop
+  !> compression accounts for each pair's radial approach (hoop_share) and only while it
+  !> resists the radial motion (q_i u_r,i < 0), its work -2 pi q_i u_r,i > 0 booked in de: it
+  !> can only dissipate, and a uniform compression gets no viscous force.
   !> Stress storage (xx, yy, zz, ...) is (rr, zz, thth, ...).
-  pure subroutine add_hoop_terms(i, p, acc, de, contact)
+  pure subroutine add_hoop_terms(i, p, acc, de, contact, viscous_q)
     integer, intent(in) :: i
     type(particles_t), intent(in) :: p
     real(dp), intent(inout) :: acc(3), de, contact(9)
+    real(dp), intent(in) :: viscous_q
     real(dp), parameter :: two_pi = 2.0_dp * acos(-1.0_dp)
     real(dp) :: sigma_thth
 
@@ -288,6 +305,12 @@ contains
     if (p%strength) sigma_thth = sigma_thth + p%stress(3, i)
     acc(1) = acc(1) - two_pi * p%hoop_factor(i) * sigma_thth / p%rho(i)
     de = de + two_pi * p%hoop_factor(i) * sigma_thth * p%v(1, i) / p%rho(i)
+    ! the artificial viscosity's hoop stress (add_pair), only while it resists the radial
+    ! motion, so that its work (in de) is dissipated
+    if (viscous_q * p%v(1, i) < 0.0_dp) then
+      acc(1) = acc(1) + two_pi * viscous_q
+      de = de - two_pi * viscous_q * p%v(1, i)
+    end if
   end subroutine add_hoop_terms
 
 
@@ -295,7 +318,7 @@ contains
   !> particle j, or its mirror image (then v_j and x are the image's).
   !> With `bracket_j` and `grad_j` (the corrected form), `bracket` is i's part acting through
   !> `grad` and `bracket_j` j's part through `grad_j`; the viscous term is split between them.
-  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, bracket_j, grad_j, image_of_x)
+  pure subroutine add_pair(i, j, v_j, bracket, grad, p, sph, dim, acc, de, bracket_j, grad_j, image_of_x, hoop_q)
     integer, intent(in) :: i, j, dim
     real(dp), intent(in) :: v_j(dim), grad(dim)
     real(dp), intent(inout) :: bracket(6)
@@ -304,7 +327,8 @@ contains
     real(dp), intent(inout) :: acc(3), de
     real(dp), intent(in), optional :: bracket_j(6), grad_j(dim)
     real(dp), intent(in), optional :: image_of_x(dim)
-    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3), other(6)
+    real(dp), intent(inout), optional :: hoop_q
+    real(dp) :: x_ij(3), v_ij(3), vr, h_ij, mu, pi_ij, force(3), other(6), g_r
 
     if (present(image_of_x)) then
       x_ij(1:dim) = p%x(1:dim, i) - image_of_x
@@ -319,13 +343,23 @@ contains
       if (p%axisymmetric) then
         ! rho holds eta = 2 pi r rho: scale as the stress bracket, rho_ij / (eta_i eta_j), with
         ! the pair's mean radius (r_i + r_j) / 2 (an image's unsigned): the pair force is
-        ! antisymmetric and its work, all of it in de, never positive. The viscous stress is
-        ! planar (no hoop component): a hoop term -Pi / r driven by the planar approach would
-        ! push rings outward while they converge on the axis, work not bounded by the pair
-        ! dissipation; it held the lab silo's funnel flow above the opened outlet.
+        ! antisymmetric and its work, all of it in de, never positive. hoop_q collects the
+        ! radial part of (r_j - r_i) / 2 for the viscous hoop stress (add_hoop_terms), scaled
+        ! by hoop_share: unscaled, it turned the shear-driven approach of pairs into a hoop
+        ! stress resisting every convergence on the axis, and the lab silo's discharge stalled
+        ! (0.057 kg out by 1 s against 0.28 kg without it).
         pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) * &
           0.5_dp * (true_density(p, i) + true_density(p, j)) / (p%rho(i) * p%rho(j)) * &
           0.5_dp * (p%x(1, i) + p%x(1, j))
+        if (present(hoop_q)) then
+          if (present(bracket_j)) then
+            g_r = 0.5_dp * (grad(1) + grad_j(1))
+          else
+            g_r = grad(1)
+          end if
+          hoop_q = hoop_q + hoop_share(p%v(1, i) / p%x(1, i), v_ij(1), x_ij(1)) * p%mass(j) * pi_ij * &
+            (p%x(1, j) - p%x(1, i)) / (p%x(1, i) + p%x(1, j)) * g_r
+        end if
       else
         pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
       end if
@@ -344,6 +378,17 @@ contains
     acc(1:dim) = acc(1:dim) + p%mass(j) * force(1:dim)
     de = de - 0.5_dp * p%mass(j) * dot_product(v_ij(1:dim), force(1:dim))
   end subroutine add_pair
+
+  !> The share of a pair's radial approach rate that ring i's own hoop compression accounts for:
+  !> min(1, (u_r,i / r_i) / (du_r / dr)) when both are negative, else 0.
+  pure real(dp) function hoop_share(hoop_rate, du_r, dr) result(share)
+    real(dp), intent(in) :: hoop_rate, du_r, dr
+
+    share = 0.0_dp
+    if (hoop_rate >= 0.0_dp .or. dr == 0.0_dp) return
+    if (du_r / dr >= 0.0_dp) return
+    share = min(1.0_dp, hoop_rate / (du_r / dr))
+  end function hoop_share
 
   !> force^a = bracket^ab g^b, with the bracket symmetric (xx, yy, zz, xy, yz, zx).
   pure function tensor_times(bracket, g, dim) result(force)
@@ -450,11 +495,8 @@ contains
         ! grad_i W_ij = gradient_factor (x_i - x_j)
         gw(1:dim) = -pairs%gradient_factor(k) * dx(1:dim)
         if (continuity) divergence = divergence + continuity_weight(p, j) * dot_product(dv(1:dim), gw(1:dim))
+        ! rings: the cell areas A_j = m_j / eta_j (not A_j r_j / r_i: add_hoop_terms)
         moment_r = moment_r + weight * dx(1) * gw(1)
-        ! rings: A_j r_j / r_i, the weights whose adjoint is momentum_and_energy's pair bracket
-        ! (add_hoop_terms); the linear correction's moment uses them too. (The quadratic fit
-        ! keeps A_j W: exact for a linear v where no mirror image is within reach.)
-        if (p%axisymmetric) weight = weight * p%x(1, j) / p%x(1, i)
         if (quadratic_i) gw(1:dim) = &
           quadratic_gradient(p%grad_correction(1:dim, 1:nb, i), dx(1:dim) / p%h(i), pairs%w(k), dim)
         call add_dyad(grad, weight, dv, gw, dim)
@@ -477,7 +519,6 @@ contains
         gw(1:dim) = wall_pairs%dwdx(1:dim, k)
         if (continuity) divergence = divergence + continuity_weight(p, j) * dot_product(dv(1:dim), gw(1:dim))
         moment_r = moment_r + weight * dx(1) * gw(1)
-        if (p%axisymmetric) weight = weight * (p%x(1, i) + dx(1)) / p%x(1, i)
         if (quadratic_i) gw(1:dim) = &
           quadratic_gradient(p%grad_correction(1:dim, 1:nb, i), dx(1:dim) / p%h(i), wall_pairs%w(k), dim)
         call add_dyad(grad, weight, dv, gw, dim)
