@@ -321,3 +321,65 @@ def test_layout_and_wall_facing_belong_to_round_shapes(tmp_path):
         case.write_text(text.replace("  friction = 0.0\n", "  friction = 0.0\n" + extra, 1))
         with pytest.raises(CaseError, match=message):
             Simulation(case)
+
+
+def test_a_particle_without_stress_cannot_pass_a_wall(tmp_path):
+    """Wall forces act through the stress, so a particle that carries none (here gas at zero
+    internal energy and no artificial viscosity to heat it: p = 0 at any density) thrown at a floor would fly through its wall
+    particles; keep_out_of_walls puts it back on the surface (y = 0, half a spacing above the
+    first layer) and takes its velocity into the wall away, leaving the sliding one (free slip)."""
+    case = tmp_path / "lone.nml"
+    case.write_text(f"""
+&run
+  name = 'lone'
+  dimension = 2
+  t_end = 0.1
+  dt = 1.0e-4
+  output_interval = 0.01
+/
+&sph
+  density = 'continuity'
+  search = 'cell_list'
+  h_factor = 1.2
+  alpha = 0.0
+  beta = 0.0
+/
+&material
+  id = 1
+  model = 'ideal_gas'
+  gamma = 1.4
+/
+&particles
+  shape = 'rectangle'
+  x_min = 0.05, 0.02
+  x_max = {0.05 + DX}, {0.02 + DX}
+  spacing = {DX}
+  density = 1.0
+  velocity = 0.3, -1.0
+/
+&particles
+  shape = 'rectangle'
+  x_min = -0.1, {-3 * DX}
+  x_max = 0.3, 0.0
+  spacing = {DX}
+  density = 1.0
+  wall = .true.
+  wall_normal = 0, 1
+/
+""")
+    results = run(case)
+    heights = [results.frame(k)["y"][results.frame(k)["type"] == 1] for k in range(len(results))]
+    assert all(len(y) == 1 for y in heights)
+    heights = np.concatenate(heights)
+    assert heights.min() >= -1e-12              # never below the floor's surface
+    assert heights[-1] == pytest.approx(0.0, abs=1e-12)   # on it from t = 0.0225 s on
+    last = results.frame(-1)
+    lone = last["type"] == 1
+    assert abs(last["vy"][lone][0]) < 1e-12 and last["vx"][lone][0] == pytest.approx(0.3, rel=1e-12)
+    assert results.run_info["wall_returns"] > 0
+
+
+def test_a_block_resting_on_a_floor_is_never_put_back(tmp_path):
+    results = run(block_case(tmp_path, "resting", (0.0, -G), 0.3, t_end=0.1))
+    assert results.status == "completed"
+    assert results.run_info["wall_returns"] == 0

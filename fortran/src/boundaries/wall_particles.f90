@@ -26,7 +26,7 @@ module wall_particles
   use particles, only: particles_t, type_virtual, type_real, true_density
   implicit none
   private
-  public :: update_wall_state, apply_wall_friction, add_contact, finish_contacts
+  public :: update_wall_state, apply_wall_friction, add_contact, finish_contacts, keep_out_of_walls
 
 contains
 
@@ -150,5 +150,53 @@ contains
     end do
     !$omp end parallel do
   end subroutine apply_wall_friction
+
+  !> No material particle may pass a wall's surface. The wall forces act through the stress, so a
+  !> particle that carries none (separated powder, a stream under the tension cutoff) would fly
+  !> through the wall particles. The surface lies half a spacing out from the first layer along
+  !> the wall normal: a particle that has come closer than that to a wall particle whose cell it
+  !> faces (tangential offset below half that particle's spacing) is put back onto the surface
+  !> along the normal, and its velocity toward the wall, relative to the wall, is removed (a
+  !> perfectly inelastic contact). Particles at rest on a wall sit a whole spacing from the
+  !> first layer and are never touched. The deepest penetration found among the particle's wall
+  !> neighbours decides.
+  subroutine keep_out_of_walls(pairs, p, moved)
+    type(pair_list_t), intent(in) :: pairs
+    type(particles_t), intent(inout) :: p
+    integer, intent(out) :: moved   !< particles put back in this call
+    integer :: i, w, k, dim, worst
+    real(dp) :: offset(3), n(3), depth, deepest, lateral, approach
+
+    moved = 0
+    if (.not. p%has_walls) return
+    dim = p%dim
+    !$omp parallel do default(none) shared(pairs, p, dim) private(i, w, k, worst, offset, n, depth, deepest, &
+    !$omp lateral, approach) reduction(+:moved) schedule(static) if(p%n >= parallel_light)
+    do i = 1, p%n
+      if (p%ptype(i) /= type_real) cycle
+      deepest = 0.0_dp
+      worst = 0
+      do k = pairs%start(i), pairs%start(i + 1) - 1
+        w = pairs%neighbour(k)
+        if (p%ptype(w) /= type_virtual) cycle
+        offset(1:dim) = p%x(1:dim, i) - p%x(1:dim, w)
+        depth = 0.5_dp * p%spacing(w) - dot_product(offset(1:dim), p%wall_normal(1:dim, w))
+        if (depth <= deepest) cycle
+        lateral = sqrt(max(sum(offset(1:dim)**2) - (0.5_dp * p%spacing(w) - depth)**2, 0.0_dp))
+        if (lateral >= 0.5_dp * p%spacing(w)) cycle
+        deepest = depth
+        worst = w
+      end do
+      if (worst == 0) cycle
+      moved = moved + 1
+      n(1:dim) = p%wall_normal(1:dim, worst)
+      p%x(1:dim, i) = p%x(1:dim, i) + deepest * n(1:dim)
+      approach = dot_product(p%v(1:dim, i) - p%v(1:dim, worst), n(1:dim))
+      if (approach < 0.0_dp) p%v(1:dim, i) = p%v(1:dim, i) - approach * n(1:dim)
+      approach = dot_product(p%v_half(1:dim, i) - p%v(1:dim, worst), n(1:dim))
+      if (approach < 0.0_dp) p%v_half(1:dim, i) = p%v_half(1:dim, i) - approach * n(1:dim)
+    end do
+    !$omp end parallel do
+  end subroutine keep_out_of_walls
 
 end module wall_particles

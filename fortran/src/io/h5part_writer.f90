@@ -33,12 +33,12 @@ module h5part_writer
     real(dp) :: time = 0.0_dp
     integer :: threads = 1
     real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
-    integer :: counters(3) = 0     !< global searches, insertion sorts, radix sorts
+    integer :: counters(4) = 0     !< global searches, insertion sorts, radix sorts, wall returns
   end type run_record_t
 
   character(len=*), parameter :: code_version = 'pysph-fortran 0.1.0'
-  character(len=*), parameter :: counter_names(3) = [character(len=24) :: 'search_global', &
-    'search_insertion_sorts', 'search_radix_sorts']
+  character(len=*), parameter :: counter_names(4) = [character(len=24) :: 'search_global', &
+    'search_insertion_sorts', 'search_radix_sorts', 'wall_returns']
   character(len=*), parameter :: wall_names(7) = [character(len=12) :: 'wall_search', 'wall_density', &
     'wall_forces', 'wall_update', 'wall_output', 'wall_total', 'wall_stress']
 

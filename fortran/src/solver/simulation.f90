@@ -8,7 +8,7 @@ module simulation
   use case_type, only: case_t, density_summation, density_continuity
   use case_reader, only: read_case
   use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual, true_density
-  use wall_particles, only: update_wall_state, apply_wall_friction
+  use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
   use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
@@ -52,6 +52,7 @@ module simulation
     character(len=:), allocatable :: failure
     real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
     integer :: removed_count = 0       !< material particles that left the domain
+    integer :: wall_returns = 0        !< particles put back out of a wall (keep_out_of_walls)
     real(dp) :: removed_mass = 0.0_dp
     integer(i8) :: clock_start = 0
   end type simulation_t
@@ -177,6 +178,7 @@ contains
     type(error_t), allocatable, intent(out) :: error
     real(dp) :: dt, remaining
     integer(i8) :: t0
+    integer :: moved
     logical :: continuity
 
     call simulation_synchronise(sim, error)
@@ -217,6 +219,10 @@ contains
       call drift(sim%p, dt, .false.)
     end if
     if (size(sim%case%walls) > 0) call reflect_escapers(sim%case%walls, sim%p%x, sim%p%v, sim%p%v_half)
+    if (sim%p%has_walls) then
+      call keep_out_of_walls(sim%pairs, sim%p, moved)
+      sim%wall_returns = sim%wall_returns + moved
+    end if
     sim%dt = dt
     sim%dt_previous = dt
     sim%time = sim%time + dt
@@ -429,7 +435,8 @@ contains
     !$ record%threads = omp_get_max_threads()
     sim%wall(phase_total) = seconds_since(sim%clock_start)
     record%wall = sim%wall
-    record%counters = [sim%search%global_searches, sim%search%insertion_sorts, sim%search%radix_sorts]
+    record%counters = [sim%search%global_searches, sim%search%insertion_sorts, sim%search%radix_sorts, &
+      sim%wall_returns]
     call h5part_write_run(sim%output, record, error)
   end subroutine write_run_record
 
