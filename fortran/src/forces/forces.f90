@@ -151,7 +151,7 @@ contains
           a_j = mirror_tensor(wall, a(:, j))
           if (p%axisymmetric) then
             ! the image's radius is signed: across the axis r sigma continues as an odd function
-            r_image = x_image(wall, p%x(1:dim, j), dim)
+            r_image(1:dim) = x_image(wall, p%x(1:dim, j), dim)
             bracket = a(:, i) * (p%rho(i) / p%rho(j)) * r_image(1) + a_j * (p%rho(j) / p%rho(i)) * p%x(1, i)
           else
             bracket = a(:, i) + a_j
