@@ -81,8 +81,15 @@ def measure(results, case):
     beverloo = beverloo_rate(2.0 * g["outlet_radius"])
     steady = (times > g["open_time"]) & (volume >= 0.5)
     rate = float(np.polyfit(times[steady], mass[steady], 1)[0]) if steady.sum() >= 3 else float("nan")
+    # the rate while it flows: frame intervals in that window that pass at least 5 % of Beverloo's
+    # rate (arches stop the flow for seconds at a time)
+    steps_t, steps_m = np.diff(times[steady]), np.diff(mass[steady])
+    flowing = steps_m > 0.05 * beverloo * steps_t
+    flowing_rate = float(steps_m[flowing].sum() / steps_t[flowing].sum()) if flowing.any() else float("nan")
     report["discharge"] = {"beverloo_kg_per_s": float(beverloo), "measured_kg_per_s": rate,
                            "ratio": rate / beverloo, "window_frames": int(steady.sum()),
+                           "flowing_kg_per_s": flowing_rate, "flowing_ratio": flowing_rate / beverloo,
+                           "flowing_fraction_of_window": float(steps_t[flowing].sum() / max(steps_t.sum(), 1e-300)),
                            "discharged_m3_at_end": float(volume[-1]),
                            "check": "PASS" if abs(rate / beverloo - 1.0) <= 0.2 else "FAIL",
                            "tolerance": "issue 6: within 20 % of Beverloo (C 0.58, k 1.5, d 12 mm)"}
@@ -218,7 +225,9 @@ def main():
     (args.out / "silo.json").write_text(json.dumps(report, indent=2) + "\n")
     summary = {key: report[key]["check"] for key in ("discharge", "wall_pressure", "funnel_flow", "top_surface")}
     summary["run"] = report["status"]
-    print(json.dumps({"checks": summary, "discharge": {k: report["discharge"][k] for k in ("measured_kg_per_s", "beverloo_kg_per_s")},
+    print(json.dumps({"checks": summary, "discharge": {k: report["discharge"][k] for k in
+                                                       ("measured_kg_per_s", "flowing_kg_per_s", "flowing_fraction_of_window",
+                                                        "beverloo_kg_per_s")},
                       "K": report["wall_pressure"]["lateral_ratio_K"],
                       "mobilised_friction": report["wall_pressure"]["mobilised_friction_median"],
                       "wall_pressure_worst": report["wall_pressure"]["worst_relative_error_below_20pct_depth"],
