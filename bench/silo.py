@@ -134,7 +134,7 @@ def measure(results, case):
     return report, times, mass, volume
 
 
-def plot(results, case, report, times, mass, volume, out):
+def plot(results, report, times, mass, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -214,14 +214,14 @@ def main():
     h5 = folder / f"{args.case.stem}.h5"
     seconds = run_case(args.case, h5, args.threads)
     with Results(h5) as results:
-        report, times, mass, volume = measure(results, case)
+        report, times, mass, _ = measure(results, case)
         info = results.run_info
         report["cost"] = {"rings": int(np.sum(results.frame(0)["type"] == 1)),
                           "virtual_nodes": int(np.sum(results.frame(0)["type"] == 2)),
                           "steps": int(info.get("steps", 0)), "wall_seconds": info.get("wall_total", seconds),
                           "threads": args.threads, "thesis": THESIS}
         report["case"] = str(args.case.relative_to(HERE.parent)) if args.case.is_relative_to(HERE.parent) else str(args.case)
-        plot(results, case, report, times, mass, volume, args.out)
+        plot(results, report, times, mass, args.out)
     (args.out / "silo.json").write_text(json.dumps(report, indent=2) + "\n")
     summary = {key: report[key]["check"] for key in ("discharge", "wall_pressure", "funnel_flow", "top_surface")}
     summary["run"] = report["status"]

@@ -383,3 +383,55 @@ def test_a_block_resting_on_a_floor_is_never_put_back(tmp_path):
     results = run(block_case(tmp_path, "resting", (0.0, -G), 0.3, t_end=0.1))
     assert results.status == "completed"
     assert results.run_info["wall_returns"] == 0
+
+
+def test_round_wall_in_2d_holds_a_disc_thrown_at_it(tmp_path):
+    """The 2D form (a drum): a disc of rings inside a ring wall facing its centre. The masses add
+    up to the regions' and the disc, thrown sideways at 1 m/s, stays inside the wall's radius
+    (the normals point at the centre: pushed along them, nothing crosses)."""
+    from pysph_fortran import Simulation
+    path = tmp_path / "drum.nml"
+    path.write_text(f"""
+&run
+  name = 'drum'
+  dimension = 2
+  t_end = 0.05
+  output_interval = 0.01
+/
+{BLOCK_SPH_AND_MATERIAL}&particles
+  shape = 'disc'
+  centre = 0.1, 0.2
+  radius = 0.04
+  spacing = {DX}
+  density = 1000.0
+  layout = 'rings'
+  velocity = 1.0, 0.0
+/
+&particles
+  shape = 'disc'
+  centre = 0.1, 0.2
+  inner_radius = 0.05
+  radius = {0.05 + 3 * DX}
+  spacing = {DX}
+  density = 1000.0
+  wall = .true.
+  wall_facing = 'axis'
+  layout = 'rings'
+/
+""")
+    with Simulation(path) as sim:
+        kind, mass = sim.field("type"), sim.field("mass")
+        assert mass[kind == 1].sum() == pytest.approx(1000.0 * math.pi * 0.04**2, rel=1e-12)
+        assert mass[kind == 2].sum() == pytest.approx(1000.0 * math.pi * ((0.05 + 3 * DX)**2 - 0.05**2), rel=1e-12)
+    results = run(path)
+    assert results.status == "completed"
+    reach = []
+    for k in range(len(results)):
+        frame = results.frame(k)
+        disc = frame["type"] == 1
+        reach.append(np.hypot(frame["x"][disc] - 0.1, frame["y"][disc] - 0.2).max())
+    # its outer ring (r = 0.0375 m) came within a spacing of the wall's surface, was pushed back
+    # (measured: 0.0459 m at 0.01 s, 0.0407 m at 0.02 s) and never crossed the surface
+    assert max(reach) > 0.05 - 1.0 * DX
+    assert reach[2] < max(reach) - 0.002
+    assert max(reach) <= 0.05 + 1e-12

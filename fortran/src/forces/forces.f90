@@ -53,7 +53,7 @@ contains
     real(dp), allocatable :: a(:, :), w_ref(:)
     integer :: i, j, k, dim
     real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3), acc_pair(3), n_j(3), push
-    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), r_image(3), hoop_q, wall_q
+    real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), image(3), hoop_q, wall_q
     logical :: use_artificial, corrected
 
     dim = p%dim
@@ -71,7 +71,7 @@ contains
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, a, w_ref, dim, use_artificial, gravity, &
     !$omp corrected) private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, &
-    !$omp wall_acc, part_i, part_j, grad_j, d_ij, r_image, hoop_q, wall_q) &
+    !$omp wall_acc, part_i, part_j, grad_j, d_ij, image, hoop_q, wall_q) &
     !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
@@ -143,16 +143,16 @@ contains
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
         grad(1:dim) = wall_pairs%dwdx(1:dim, k)
+        image(1:dim) = x_image(wall_pairs%maps(wall_pairs%wall(k)), p%x(1:dim, j), dim)
         ! an image's own correction matrix is close to i's next to the plane: i's is used for both
-        if (corrected) grad(1:dim) = corrected_gradient(p, i, x_image(wall_pairs%maps(wall_pairs%wall(k)), &
-          p%x(1:dim, j), dim) - p%x(1:dim, i), wall_pairs%w(k), grad(1:dim), dim)
+        if (corrected) grad(1:dim) = corrected_gradient(p, i, image(1:dim) - p%x(1:dim, i), wall_pairs%w(k), &
+          grad(1:dim), dim)
         associate (wall => wall_pairs%maps(wall_pairs%wall(k)))
           v_j(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim)
           a_j = mirror_tensor(wall, a(:, j))
           if (p%axisymmetric) then
             ! the image's radius is signed: across the axis r sigma continues as an odd function
-            r_image(1:dim) = x_image(wall, p%x(1:dim, j), dim)
-            bracket = a(:, i) * (p%rho(i) / p%rho(j)) * r_image(1) + a_j * (p%rho(j) / p%rho(i)) * p%x(1, i)
+            bracket = a(:, i) * (p%rho(i) / p%rho(j)) * image(1) + a_j * (p%rho(j) / p%rho(i)) * p%x(1, i)
           else
             bracket = a(:, i) + a_j
           end if
@@ -160,7 +160,7 @@ contains
             r_j = mirror_tensor(wall, p%artificial(:, j))
             f_n = (wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
             if (p%axisymmetric) then
-              bracket = bracket + f_n * (p%artificial(:, i) * r_image(1) + r_j * p%x(1, i))
+              bracket = bracket + f_n * (p%artificial(:, i) * image(1) + r_j * p%x(1, i))
             else
               bracket = bracket + f_n * (p%artificial(:, i) + r_j)
             end if
@@ -174,7 +174,7 @@ contains
               acc_pair = 0.0_dp
               call drop_shear(bracket, n_j)
               call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc_pair, de, &
-                image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=wall_q)
+                image_of_x=image(1:dim), hoop_q=wall_q)
               push = dot_product(acc_pair(1:dim), n_j(1:dim))
               wall_acc(1:dim) = wall_acc(1:dim) + wall_part(acc_pair, push, n_j, p%wall_friction(j), dim)
               call add_contact(push, n_j, p%wall_friction(j), mirror_vector(wall, p%v(1:dim, j), dim), dim, &
@@ -183,13 +183,13 @@ contains
             end if
           end if
           if (p%axisymmetric) then
-            if (r_image(1) < 0.0_dp) then
+            if (image(1) < 0.0_dp) then
               acc_pair(1:dim) = p%mass(j) * tensor_times(bracket, grad(1:dim), dim)
               de = de - 0.5_dp * dot_product(p%v(1:dim, i) + v_j(1:dim), acc_pair(1:dim))
             end if
           end if
           call add_pair(i, j, v_j(1:dim), bracket, grad(1:dim), p, sph, dim, acc, de, &
-            image_of_x=x_image(wall, p%x(1:dim, j), dim), hoop_q=hoop_q)
+            image_of_x=image(1:dim), hoop_q=hoop_q)
         end associate
       end do
       ! A wall only pushes: if on balance its pairs would pull the particle, it lets go.
