@@ -1,12 +1,21 @@
-"""The simple die filled from a moving shoe (cases/make_die_fill.py; issue 7), at the coarse
-spacing of 1 mm (five particles across the die). Not the fill-ratio validation (that needs
-0.5 mm or finer: see the generator's docstring); this checks that the die fills and keeps its
-powder, the symptoms of issue 7's earlier state (the die emptied again after 0.1 s, from a fill
-ratio of 0.33 to 0.07, and powder left the table at up to 1 m/s)."""
+"""Dies filled from a moving shoe (cases/make_die_fill.py; issue 7).
+
+The simple die at the coarse spacing of 1 mm (five particles across the die): not the
+fill-ratio validation (that needs 0.5 mm or finer: see the generator's docstring); it checks
+that the die fills and keeps its powder, the symptoms of issue 7's earlier state (the die
+emptied again after 0.1 s, from a fill ratio of 0.33 to 0.07, and powder left the table at up
+to 1 m/s).
+
+The stepped die (23 x 23 mm, a 14 x 11 mm block on its floor, 200 mm/s) against the section
+densities Wu & Cocks measured (thesis Paper B, Table 1; VALIDATION.md sect. 8), in both
+directions: at 0.75 mm in the suite, at 0.5 mm behind the `validation` marker."""
+import os
+import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from pysph_fortran import Results, run
 
@@ -60,3 +69,69 @@ def test_the_die_fills_and_keeps_its_powder(tmp_path):
         last = res.frame(-1)
         in_die = (last["x"] > 0) & (last["x"] < make_die_fill.DIE_WIDTH) & (last["y"] < 0) & (last["type"] == 1)
         assert np.hypot(last["vx"][in_die], last["vy"][in_die]).max() < 0.05
+
+
+#: Wu & Cocks's measured densities over the mean (thesis Paper B, Table 1)
+EXPERIMENT = {"WN": {"bottom_wide": 1.0148, "bottom_narrow": 0.9816, "top": 0.9985},
+              "NW": {"bottom_wide": 1.0126, "bottom_narrow": 0.9656, "top": 1.0010}}
+
+
+def stepped_sections(sphsim, tmp_path, spacing):
+    """Run the stepped die both ways side by side (one sphsim process each, one thread) and
+    measure the section densities."""
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    runs = {}
+    for direction in ("WN", "NW"):
+        case = tmp_path / f"stepped_{direction}.nml"
+        case.write_text(make_die_fill.case_text(speed=0.2, spacing=spacing, die="stepped", direction=direction))
+        out = tmp_path / f"stepped_{direction}.h5"
+        runs[direction] = (out, subprocess.Popen([sphsim, str(case), "-o", str(out), "--quiet"], env=env,
+                                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    sections = {}
+    for direction, (out, process) in runs.items():
+        output, _ = process.communicate(timeout=1800)
+        assert process.returncode == 0, output
+        with Results(out) as results:
+            assert results.status == "completed"
+        sections[direction] = make_die_fill.section_densities(out, direction)
+    return sections
+
+
+def test_stepped_die_section_densities_at_0_75_mm(sphsim, tmp_path):
+    """At 0.75 mm (four particles across the narrow section) every section is within 3 % of
+    the experiment in both directions (measured: WN 0.994 / 0.995 / 1.002, NW 0.992 / 0.948 /
+    1.008 for bottom wide / bottom narrow / top), the narrow section is the lowest when the
+    shoe passes it first (NW), and lower in NW than in WN as measured. Not asserted here: WN's
+    narrow section lowest (0.995 against the wide 0.994: a tie at this spacing; 0.5 mm resolves
+    it, see the validation test)."""
+    sections = stepped_sections(sphsim, tmp_path, 0.75e-3)
+    for direction, measured in EXPERIMENT.items():
+        got = sections[direction]
+        # the die is filled (the shoe passes at 200 mm/s, above the simple die's critical 167.6)
+        assert got["fill"] > 0.9, (direction, got)
+        for name, value in measured.items():
+            assert abs(got[name] / value - 1.0) < 0.03, (direction, name, got[name], value)
+    nw, wn = sections["NW"], sections["WN"]
+    assert nw["bottom_narrow"] < min(nw["bottom_wide"], nw["top"])
+    assert nw["bottom_narrow"] < wn["bottom_narrow"]
+
+
+@pytest.mark.validation
+def test_stepped_die_section_densities_at_0_5_mm(sphsim, tmp_path):
+    """Issue 7's check at 0.5 mm (six particles across the narrow section; about 4 minutes
+    a direction): in both directions the bottom narrow section has the lowest density, as the
+    experiments show, and each section is within 3 % of the measured value (measured: WN 0.998
+    / 0.981 / 1.003, NW 0.999 / 0.960 / 1.005)."""
+    sections = stepped_sections(sphsim, tmp_path, 0.5e-3)
+    for direction, measured in EXPERIMENT.items():
+        got = sections[direction]
+        assert got["bottom_narrow"] < min(got["bottom_wide"], got["top"]), (direction, got)
+        for name, value in measured.items():
+            assert abs(got[name] / value - 1.0) < 0.03, (direction, name, got[name], value)
+
+
+def test_shipped_die_cases_are_the_generators(cases):
+    """cases/die_fill_simple.nml and die_fill_stepped.nml are what make_die_fill.py writes by
+    default, so the two cannot drift apart."""
+    assert (cases / "die_fill_simple.nml").read_text() == make_die_fill.case_text()
+    assert (cases / "die_fill_stepped.nml").read_text() == make_die_fill.case_text(die="stepped")

@@ -3,10 +3,16 @@ sect. 8) against walls of virtual particles with Coulomb friction: at rest in a 
 gravity, sliding on a table, dropped into a die, and sliding over the die's edge (a convex
 corner block). At 1 mm spacing, summation density (the form cases/make_die_fill.py writes)
 unless a test says otherwise."""
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from pysph_fortran import run
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "cases"))
+import make_die_fill  # noqa: E402
 
 G = 9.81
 RHO, BULK, SHEAR = 3150.0, 54_700.0, 28_200.0
@@ -16,35 +22,7 @@ WALL = 3 * DX
 
 
 def header(name, t_end, output):
-    return f"""&run
-  name = '{name}'
-  dimension = 2
-  t_end = {t_end}
-  cfl = 0.2
-  output_interval = {output}
-  gravity = 0.0, {-G}
-/
-&sph
-  kernel = 'cubic_spline'
-  density = 'summation'
-  search = 'cell_list'
-  h_factor = 1.05
-  alpha = 0.1
-  beta = 0.0
-  artificial_stress = 0.5
-  artificial_stress_exponent = 2.55
-/
-&material
-  id = 1
-  model = 'drucker_prager'
-  reference_density = {RHO}
-  bulk_modulus = {BULK}
-  shear_modulus = {SHEAR}
-  dp_alpha = {0.67 / 3}
-  dp_k = 10.0
-  separation_density = {0.8 * RHO}
-/
-"""
+    return make_die_fill.powder_header(name, t_end, output)
 
 
 def block(x_min, x_max, velocity=(0.0, 0.0), wall_normal=None, friction=0.15, corner_normal=None):
@@ -66,16 +44,8 @@ def block(x_min, x_max, velocity=(0.0, 0.0), wall_normal=None, friction=0.15, co
 def die(friction, table=0.01):
     """The simple die of cases/make_die_fill.py (5 mm x 38 mm) with a table either side; its top
     edges are convex corner blocks between the die wall and the table top."""
-    return "".join([
-        block((-table, -WALL), (-WALL, 0.0), wall_normal=(0.0, 1.0), friction=friction),
-        block((-WALL, -WALL), (0.0, 0.0), wall_normal=(1.0, 0.0), corner_normal=(0.0, 1.0), friction=friction),
-        block((DIE_WIDTH, -WALL), (DIE_WIDTH + WALL, 0.0), wall_normal=(-1.0, 0.0), corner_normal=(0.0, 1.0),
-              friction=friction),
-        block((DIE_WIDTH + WALL, -WALL), (DIE_WIDTH + table, 0.0), wall_normal=(0.0, 1.0), friction=friction),
-        block((-WALL, -DIE_DEPTH), (0.0, -WALL), wall_normal=(1.0, 0.0), friction=friction),
-        block((DIE_WIDTH, -DIE_DEPTH), (DIE_WIDTH + WALL, -WALL), wall_normal=(-1.0, 0.0), friction=friction),
-        block((-WALL, -DIE_DEPTH - WALL), (DIE_WIDTH + WALL, -DIE_DEPTH), wall_normal=(0.0, 1.0), friction=friction),
-    ])
+    return "\n".join(make_die_fill.die_walls(DX, DIE_WIDTH, DIE_DEPTH, -table, DIE_WIDTH + table,
+                                            friction=friction)) + "\n"
 
 
 def powder_frame(results, k=-1):
