@@ -74,7 +74,7 @@ def simple_part(folder, spacing, workers, speeds, readings):
     jobs = []
     for reading in readings:
         for speed in speeds:
-            tag = f"simple_{reading}_{speed * 1e3:.0f}"
+            tag = f"simple_{reading}_{speed * 1e3:.0f}_{spacing * 1e6:.0f}um"
             text = make_die_fill.case_text(speed=speed, spacing=spacing, reading=reading, name=tag)
             jobs.append((reading, speed, text, folder / f"{tag}.h5", folder / f"{tag}.log"))
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -91,7 +91,7 @@ def simple_part(folder, spacing, workers, speeds, readings):
 def stepped_part(folder, spacing, workers, directions=("WN", "NW")):
     jobs = []
     for direction in directions:
-        tag = f"stepped_{direction}"
+        tag = f"stepped_{direction}_{spacing * 1e6:.0f}um"
         text = make_die_fill.case_text(speed=0.2, spacing=spacing, die="stepped", direction=direction, name=tag)
         jobs.append((direction, text, folder / f"{tag}.h5", folder / f"{tag}.log"))
     with ThreadPoolExecutor(max_workers=workers) as pool:

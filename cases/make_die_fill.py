@@ -25,20 +25,21 @@ multiplies the pressure or I1 (VALIDATION.md sect. 8). `--reading p`: sqrt(J2) =
 so alpha = k / 3 in f = sqrt(J2) + alpha I1 - k_dp (tension positive); `--reading I1`:
 sqrt(J2) = d - k I1, alpha = k. The cohesion term is d in both.
 
-State (issue 7). The case runs to the end with summation density (default) and, checked at
-1 mm, with continuity density; the powder flows into the die, stays on its floor and settles
-(at 2900-3150 kg/m3 in the die; none passes a wall or falls off the table, though at 1 mm one
-particle crept 0.065 mm under a side wall in a floor corner). Fixed on the way
-(see git log): powder loosened in the stream stored its recompaction as pressure (60 kPa on
-landing, thrown out of the die), a stressless grain stored compression and was fired off when
-it regained contact, the die's edge blocks pushed along one diagonal normal (sliding past the
-edge read as expansion: continuity density 3150 -> 400 kg/m3, and cracks in packed powder), and
-the table ended short of the shoe's final position (with a longer settling, powder pushed off
-its far end fell at g; likely the "1 m/s" of earlier notes). Still open: stream particles that
-meet a wall without stress are put back by keep_out_of_walls (10^5 returns per run); a few
-particles ride under the shoe's walls on the table surface; and a grain landing on the die floor
-can carry a pressure its density does not show (1 mm, 250 mm/s: one particle at 2600 kg/m3,
-eps_v 0.08 from the floor pairs, 4.4 kPa, fired up at 1.8 m/s).
+State (issue 7). The case runs to the end with summation density (default) and, checked at 1 mm,
+with continuity density; the powder flows into the die, stays on its floor and settles (at
+2900-3150 kg/m3 in the die; none passes a wall or falls off the table). Fixed on the way (see git
+log): a particle pushed back onto the die floor in a floor corner was level with the edge of the
+side wall's lowest cell and crept under that wall (1 mm in the debug build's run;
+keep_out_of_walls now checks again from the corrected position), powder loosened in the stream
+stored its recompaction as pressure (60 kPa on landing, thrown out of the die), a stressless grain
+stored compression and was fired off when it regained contact, the die's edge blocks pushed along
+one diagonal normal (sliding past the edge read as expansion: continuity density 3150 -> 400
+kg/m3, and cracks in packed powder), and the table ended short of the shoe's final position (with
+a longer settling, powder pushed off its far end fell at g; likely the "1 m/s" of earlier notes).
+Still open: stream particles that meet a wall without stress are put back by keep_out_of_walls
+(10^5 returns per run); a few particles ride under the shoe's walls on the table surface; and a
+grain landing on the die floor can carry a pressure its density does not show (1 mm, 250 mm/s: one
+particle at 2600 kg/m3, eps_v 0.08 from the floor pairs, 4.4 kPa, fired up at 1.8 m/s).
 
 Fill ratio delta = filled height / die height after settling (`fill_ratio`), summation
 density, against Wu & Cocks's delta = (167.6 / v)^1.2:
@@ -262,9 +263,8 @@ def fill_ratio(path, frame=-1):
     wide of the top particle's centre plus half a spacing (the Wu & Cocks / thesis definition);
     `delta_min`, `delta_max` the lowest and highest column; `delta_mass` = powder mass in the
     die / (3150 kg/m3 x die area); `rho_die` the mean density of the powder in the die. Powder
-    up to half a spacing into a die wall counts as in the die: keep_out_of_walls holds particles
-    on a wall's surface, and in a floor corner one can creep that far under the side wall's
-    lowest particle (measured 0.065 mm at 1 mm spacing)."""
+    up to half a spacing into a die wall counts as in the die (keep_out_of_walls holds particles
+    on a wall's surface; the margin is kept so that a small leak would not change the count)."""
     import numpy as np
     from pysph_fortran import Results
 

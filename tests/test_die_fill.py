@@ -35,10 +35,9 @@ def test_the_die_fills_and_keeps_its_powder(tmp_path):
     settled = make_die_fill.fill_ratio(tmp_path / "die_fill.h5")
     assert 0.2 < settled["delta"] < 1.0
     # what entered stays: every particle below the die's mouth when the shoe has passed is still
-    # in the die at the end - but one: a KNOWN DEFECT (issue 7), a particle on the die floor in a
-    # floor corner can creep sideways into the side wall (the debug build's run: id 117 from
-    # 0.24 mm to 1.0 mm into the right wall at floor level while settling; the release build's
-    # run keeps it). So at most one particle may go, and the die's mass may fall by one particle.
+    # in the die at the end (until keep_out_of_walls re-checked a particle it had put back onto
+    # the floor, one in a floor corner crept under the side wall: the debug build's run lost id
+    # 117 that way, 1 mm into the right wall at floor level)
     with Results(tmp_path / "die_fill.h5") as res:
         before, after = res.frame(passed), res.frame(-1)
 
@@ -49,9 +48,8 @@ def test_the_die_fills_and_keeps_its_powder(tmp_path):
 
         entered = ids_in_die(before, -spacing)
         assert len(entered) > 0.15 * make_die_fill.DIE_DEPTH * make_die_fill.DIE_WIDTH / spacing**2
-        assert len(entered - ids_in_die(after, 0.0)) <= 1
-    one_particle = 1.01 * spacing**2 / (make_die_fill.DIE_WIDTH * make_die_fill.DIE_DEPTH)
-    assert settled["delta_mass"] >= at_pass["delta_mass"] - one_particle - 1.0e-9
+        assert entered <= ids_in_die(after, 0.0)
+    assert settled["delta_mass"] >= at_pass["delta_mass"] - 1.0e-9
     # the powder in the die is packed (not loosened, not squeezed into the walls)
     assert abs(settled["rho_die"] / make_die_fill.DENSITY - 1.0) < 0.1
     free_fall = (speed**2 + 2 * 9.81 * (make_die_fill.POWDER_HEIGHT + make_die_fill.DIE_DEPTH)) ** 0.5
@@ -63,6 +61,11 @@ def test_the_die_fills_and_keeps_its_powder(tmp_path):
             # nothing below the die floor's surface (keep_out_of_walls holds some on it) or past
             # the table's ends, nothing thrown up
             assert y.min() >= -make_die_fill.DIE_DEPTH - 1.0e-9
+            # below the table top, powder is only in the die: none inside its side walls or the
+            # table (walls' surfaces at x = 0, x = die width and y = 0)
+            below = y < -1.0e-9
+            if below.any():
+                assert x[below].min() >= -1.0e-9 and x[below].max() <= make_die_fill.DIE_WIDTH + 1.0e-9
             assert y.max() < make_die_fill.POWDER_HEIGHT + 2 * spacing
             # no powder is faster than in free fall from the shoe's powder top to the die floor
             assert np.hypot(frame["vx"][real], frame["vy"][real]).max() < free_fall

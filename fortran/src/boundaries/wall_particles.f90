@@ -191,47 +191,55 @@ contains
   !> particle that carries none (separated powder, a stream under the tension cutoff) would fly
   !> through the wall particles. The surface lies half a spacing out from the first layer along
   !> the wall normal: a particle that has come closer than that to a wall particle whose cell it
-  !> faces (tangential offset below half that particle's spacing) is put back onto the surface
+  !> faces (tangential offset at most half that particle's spacing) is put back onto the surface
   !> along the normal, and its velocity toward the wall, relative to the wall, is removed (a
   !> perfectly inelastic contact). Particles at rest on a wall sit a whole spacing from the
   !> first layer and are never touched. The deepest penetration found among the particle's wall
-  !> neighbours decides.
+  !> neighbours decides; then the search is repeated from the corrected position, up to once
+  !> per dimension, for a particle in a concave corner: pushed back onto the floor, it is level
+  !> with the edge of the side wall's lowest cell and only then seen to be inside that wall
+  !> (with one pass, a particle in a die's floor corner slid 1 mm under the side wall).
   subroutine keep_out_of_walls(pairs, p, moved)
     type(pair_list_t), intent(in) :: pairs
     type(particles_t), intent(inout) :: p
     integer, intent(out) :: moved   !< particles put back in this call
-    integer :: i, w, k, dim, worst
+    integer :: i, w, k, dim, worst, pass
     real(dp) :: offset(3), n(3), depth, deepest, lateral, approach
+    ! round-off allowance on the cell's half-width (the lateral offset is a difference of squares):
+    ! a particle just put back onto a floor is level with the side wall's cell edge to round-off
+    real(dp), parameter :: lateral_slack = 1.0e-9_dp
 
     moved = 0
     if (.not. p%has_walls) return
     dim = p%dim
     !$omp parallel do default(none) shared(pairs, p, dim) private(i, w, k, worst, offset, n, depth, deepest, &
-    !$omp lateral, approach) reduction(+:moved) schedule(static) if(p%n >= parallel_light)
+    !$omp lateral, approach, pass) reduction(+:moved) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_real) cycle
-      deepest = 0.0_dp
-      worst = 0
-      do k = pairs%start(i), pairs%start(i + 1) - 1
-        w = pairs%neighbour(k)
-        if (p%ptype(w) /= type_virtual) cycle
-        offset(1:dim) = p%x(1:dim, i) - p%x(1:dim, w)
-        n = wall_pair_normal(p, i, w)
-        depth = 0.5_dp * p%spacing(w) - dot_product(offset(1:dim), n(1:dim))
-        if (depth <= deepest) cycle
-        lateral = sqrt(max(sum(offset(1:dim)**2) - (0.5_dp * p%spacing(w) - depth)**2, 0.0_dp))
-        if (lateral >= 0.5_dp * p%spacing(w)) cycle
-        deepest = depth
-        worst = w
+      do pass = 1, dim
+        deepest = 0.0_dp
+        worst = 0
+        do k = pairs%start(i), pairs%start(i + 1) - 1
+          w = pairs%neighbour(k)
+          if (p%ptype(w) /= type_virtual) cycle
+          offset(1:dim) = p%x(1:dim, i) - p%x(1:dim, w)
+          n = wall_pair_normal(p, i, w)
+          depth = 0.5_dp * p%spacing(w) - dot_product(offset(1:dim), n(1:dim))
+          if (depth <= deepest) cycle
+          lateral = sqrt(max(sum(offset(1:dim)**2) - (0.5_dp * p%spacing(w) - depth)**2, 0.0_dp))
+          if (lateral > 0.5_dp * p%spacing(w) * (1.0_dp + lateral_slack)) cycle
+          deepest = depth
+          worst = w
+        end do
+        if (worst == 0) exit
+        if (pass == 1) moved = moved + 1
+        n = wall_pair_normal(p, i, worst)
+        p%x(1:dim, i) = p%x(1:dim, i) + deepest * n(1:dim)
+        approach = dot_product(p%v(1:dim, i) - p%v(1:dim, worst), n(1:dim))
+        if (approach < 0.0_dp) p%v(1:dim, i) = p%v(1:dim, i) - approach * n(1:dim)
+        approach = dot_product(p%v_half(1:dim, i) - p%v(1:dim, worst), n(1:dim))
+        if (approach < 0.0_dp) p%v_half(1:dim, i) = p%v_half(1:dim, i) - approach * n(1:dim)
       end do
-      if (worst == 0) cycle
-      moved = moved + 1
-      n = wall_pair_normal(p, i, worst)
-      p%x(1:dim, i) = p%x(1:dim, i) + deepest * n(1:dim)
-      approach = dot_product(p%v(1:dim, i) - p%v(1:dim, worst), n(1:dim))
-      if (approach < 0.0_dp) p%v(1:dim, i) = p%v(1:dim, i) - approach * n(1:dim)
-      approach = dot_product(p%v_half(1:dim, i) - p%v(1:dim, worst), n(1:dim))
-      if (approach < 0.0_dp) p%v_half(1:dim, i) = p%v_half(1:dim, i) - approach * n(1:dim)
     end do
     !$omp end parallel do
   end subroutine keep_out_of_walls
