@@ -148,9 +148,12 @@ def test_accuracy_speed_study_of_the_shock_tube(tmp_path, capsys):
     front = [rows[n.split("/", 1)[1]] for n in table["pareto"]]
     assert front and all(a["wall_seconds"] <= b["wall_seconds"] and a["error"] > b["error"]
                          for a, b in zip(front, front[1:]))
+    # a run off the front is beaten by a front member in time and, to round-off as
+    # pareto_front counts it, in error
     for r in table["variants"]:
         if r["error"] is not None and r["name"] not in table["pareto"]:
-            assert any(f["wall_seconds"] <= r["wall_seconds"] and f["error"] <= r["error"] for f in front)
+            assert any(f["wall_seconds"] <= r["wall_seconds"] and f["error"] * (1.0 - 1e-9) <= r["error"]
+                       for f in front)
     assert (out / "accuracy_speed.png").stat().st_size > 10000
     assert "[6/6]" in capsys.readouterr().err                                # progress
 

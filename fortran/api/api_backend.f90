@@ -387,7 +387,7 @@ contains
       call system_clock(t(0), rate)
       call compute_codes(x, box_factor * h_max, grid, codes)
       call system_clock(t(1))
-      call sort_codes(codes, order, sort_radix, .false., size(x, 1), used)
+      call sort_codes(codes, order, sort_radix, .false., x, used)
       call system_clock(t(2))
       xs = x(:, order)
       hs = h(order)
@@ -420,7 +420,7 @@ contains
 
     allocate (codes(size(x_before, 2)), order(size(x_before, 2)))
     call compute_codes(x_before, box_factor * h_max, grid, codes)
-    call sort_codes(codes, order, sort_radix, .false., size(x_before, 1), used)
+    call sort_codes(codes, order, sort_radix, .false., x_before, used)
     moved = x_after(:, order)
     call compute_codes(moved, box_factor * h_max, grid, codes)
     descents = 0
@@ -436,7 +436,7 @@ contains
       method = sort_auto
     end select
     call system_clock(t0, rate)
-    call sort_codes(codes, order, method, .true., size(x_before, 1), used)
+    call sort_codes(codes, order, method, .true., moved, used)
     call system_clock(t1)
     seconds = real(t1 - t0, dp) / real(rate, dp)
   end subroutine backend_time_resort

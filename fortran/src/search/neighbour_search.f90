@@ -85,7 +85,7 @@ contains
     ! 61 x 61 rows of boxes (each thread keeps a cursor for every row offset).
     call compute_codes(x, max(settings%box_factor, (kernel_support(settings%kernel) + settings%skin_factor) &
       / 30.0_dp) * h_max, state%grid, state%codes)
-    call sort_codes(state%codes, order, settings%sort, state%sorted_before .and. state%valid, size(x, 1), used)
+    call sort_codes(state%codes, order, settings%sort, state%sorted_before .and. state%valid, x, used)
     if (used == sort_insertion) state%insertion_sorts = state%insertion_sorts + 1
     if (used == sort_radix) state%radix_sorts = state%radix_sorts + 1
     state%sorted_before = .true.

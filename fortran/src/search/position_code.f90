@@ -40,14 +40,17 @@ module position_code
     integer, allocatable :: values(:)
   end type thread_buffer_t
 
-  !> Per-thread table of the box rows one box's territory meets (see build_candidates).
-  type :: row_cursors_t
+  !> One thread's working space in build_candidates: a cursor into the sorted codes for each
+  !> row offset (dy, dz), and the pool of one box: the particles of every row run the box's
+  !> territory meets, positions copied side by side so that the distance tests vectorise.
+  type :: box_pool_t
     integer(i8) :: reach(3) = 0              !< boxes reached along each axis
     integer, allocatable :: first(:), last(:)   !< cursors of each offset (dy, dz)
-    integer :: n = 0                         !< rows of the current box that hold particles
-    integer(i8), allocatable :: by(:), bz(:)
-    integer, allocatable :: next_first(:), next_last(:)   !< their runs, first to last
-  end type row_cursors_t
+    integer :: n = 0                         !< particles in the pool
+    integer :: own = 0                       !< pool place of the box's first particle
+    integer, allocatable :: index(:), inside(:), inside_b(:), second(:)
+    real(dp), allocatable :: x(:), y(:), z(:), half_support(:)
+  end type box_pool_t
 
 contains
 
@@ -99,18 +102,22 @@ contains
     end do
   end function box_index
 
-  !> Sort codes; order(k) is the particle that goes to place k. `previous_sorted` says the
-  !> particles are still in the order of the last sort, so insertion sort has nearly sorted
-  !> input. `used` returns the sort that ran (sort_insertion or sort_radix).
-  subroutine sort_codes(codes, order, method, previous_sorted, dim, used)
+  !> Sort codes; order(k) is the particle that goes to place k. Within a box the particles go
+  !> by x (the code's fastest axis), so that each row of boxes is sorted by x and
+  !> build_candidates can cut a row's run at the exact ends of a territory's chord.
+  !> `previous_sorted` says the particles are still in the order of the last sort, so insertion
+  !> sort has nearly sorted input. `used` returns the sort that ran (sort_insertion or sort_radix).
+  subroutine sort_codes(codes, order, method, previous_sorted, x, used)
     integer(i8), intent(inout) :: codes(:)
     integer, intent(out) :: order(:)
-    integer, intent(in) :: method, dim
+    integer, intent(in) :: method
     logical, intent(in) :: previous_sorted
+    real(dp), intent(in) :: x(:, :)   !< positions in the order the codes were computed in
     integer, intent(out) :: used
-    integer :: k, descents
+    integer :: k, descents, dim
     logical :: completed
 
+    dim = size(x, 1)
     order = [(k, k = 1, size(codes))]
     select case (method)
     case (sort_insertion)
@@ -132,15 +139,47 @@ contains
         end do
         if (real(descents, dp) <= 20.0_dp * real(size(codes), dp)**(1.0_dp / dim)) then
           call insertion_sort(codes, order, budget=8_i8 * size(codes) + 64_i8, completed=completed)
-          if (completed) then
-            used = sort_insertion
-            return
-          end if
+          if (completed) used = sort_insertion
         end if
       end if
-      call radix_sort(codes, order)
+      if (used == sort_radix) call radix_sort(codes, order)
     end select
+    call order_boxes_by_x(codes, order, x)
   end subroutine sort_codes
+
+  !> Each run of equal codes (one box) put in ascending x by straight insertion: a box holds a
+  !> handful of particles, and after a re-sort they are still nearly in x order. Stable, so
+  !> equal x keep the order of the code sort. The keys are gathered first, in one pass whose
+  !> loads do not wait on each other.
+  subroutine order_boxes_by_x(codes, order, x)
+    integer(i8), intent(in) :: codes(:)
+    integer, intent(inout) :: order(:)
+    real(dp), intent(in) :: x(:, :)
+    real(dp), allocatable :: keys(:)
+    integer :: k, j, moving
+    real(dp) :: key
+
+    allocate (keys(size(order)))
+    do k = 1, size(order)
+      keys(k) = x(1, order(k))
+    end do
+    do k = 2, size(codes)
+      if (codes(k) /= codes(k - 1)) cycle
+      if (keys(k - 1) <= keys(k)) cycle
+      moving = order(k)
+      key = keys(k)
+      j = k - 1
+      do while (j >= 1)
+        if (codes(j) /= codes(k)) exit
+        if (keys(j) <= key) exit
+        order(j + 1) = order(j)
+        keys(j + 1) = keys(j)
+        j = j - 1
+      end do
+      order(j + 1) = moving
+      keys(j + 1) = key
+    end do
+  end subroutine order_boxes_by_x
 
   !> Candidates of every particle: the particles within kappa h_ij + skin, found in the code
   !> runs of the boxes that the territory meets. x and codes are in code order, so the particles
@@ -156,10 +195,12 @@ contains
     type(code_grid_t), intent(in) :: grid
     integer, allocatable, intent(inout) :: start(:), candidates(:)
     type(thread_buffer_t), allocatable, intent(inout) :: buffers(:)
-    integer, allocatable :: group_start(:)
+    integer, allocatable :: group_start(:), spare(:)
+    integer(i8), allocatable :: box_code(:)
     integer :: max_threads
     integer :: n, n_groups, i, g, thread, threads, first_group, last_group, used, k
-    real(dp) :: h_max
+    real(dp) :: h_max, slack
+    logical :: in_x_order
 
     n = size(x, 2)
     if (allocated(start)) deallocate (start)
@@ -184,6 +225,15 @@ contains
       end if
     end do
     group_start(n_groups + 1) = n + 1
+    box_code = codes(group_start(1:n_groups))
+    ! sort_codes leaves each box in x order; without it, rows are cut at whole boxes.
+    in_x_order = .true.
+    do i = 2, n
+      if (codes(i) == codes(i - 1) .and. x(1, i) < x(1, i - 1)) in_x_order = .false.
+    end do
+    ! Rounding in the box bands and chords must not cut off a particle on a territory's edge:
+    ! the territories are widened by a few ulps of the largest coordinate.
+    slack = 64.0_dp * epsilon(1.0_dp) * (maxval(abs(grid%origin)) + grid%box * real(maxval(grid%boxes), dp))
 
     max_threads = 1
     !$ max_threads = omp_get_max_threads()
@@ -192,8 +242,8 @@ contains
     end if
     if (.not. allocated(buffers)) allocate (buffers(max_threads))
 
-    !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, group_start, n_groups, &
-    !$omp start, candidates, n, buffers) private(thread, threads, first_group, last_group, used, i, k) &
+    !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, group_start, box_code, &
+    !$omp n_groups, start, candidates, n, buffers, spare) private(thread, threads, first_group, last_group, used, i, k) &
     !$omp if(n >= parallel_pairs)
     thread = 0
     threads = 1
@@ -203,8 +253,8 @@ contains
     last_group = int((int(n_groups, i8) * (thread + 1)) / threads)
     if (.not. allocated(buffers(thread + 1)%values)) allocate (buffers(thread + 1)%values(1024))
     used = 0
-    call scan_groups(first_group, last_group, group_start, x, h, codes, grid, kappa, skin, h_max, start, &
-      buffers(thread + 1)%values, used)
+    call scan_groups(first_group, last_group, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, &
+      slack, in_x_order, start, buffers(thread + 1)%values, used)
     !$omp barrier
     !$omp single
     ! start(i) holds row lengths so far: turn them into row starts.
@@ -215,12 +265,18 @@ contains
       k = k + used
     end do
     start(n + 1) = k
-    if (size(candidates) < k - 1) then
+    if (threads == 1) then
+      ! The one buffer holds the whole list in order: it becomes the list, and the old list
+      ! the buffer of the next search (both keep their memory, no copy).
+      call move_alloc(candidates, spare)
+      call move_alloc(buffers(1)%values, candidates)
+      call move_alloc(spare, buffers(1)%values)
+    else if (size(candidates) < k - 1) then
       deallocate (candidates)
       allocate (candidates(k - 1 + (k - 1) / 8))   ! room to grow before the next reallocation
     end if
     !$omp end single
-    if (last_group >= first_group) then
+    if (last_group >= first_group .and. threads > 1) then
       k = start(group_start(first_group))
       used = start(group_start(last_group + 1)) - k
       candidates(k:k + used - 1) = buffers(thread + 1)%values(1:used)
@@ -229,157 +285,303 @@ contains
   end subroutine build_candidates
 
   !> Candidates of box groups first_group..last_group (one thread's share), appended to buffer.
-  subroutine scan_groups(first_group, last_group, group_start, x, h, codes, grid, kappa, skin, h_max, start, &
-      buffer, used)
+  subroutine scan_groups(first_group, last_group, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, &
+      slack, in_x_order, start, buffer, used)
     integer, intent(in) :: first_group, last_group, group_start(:)
-    real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max
+    integer(i8), intent(in) :: box_code(:)
+    real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max, slack
+    logical, intent(in) :: in_x_order
     integer(i8), intent(in) :: codes(:)
     type(code_grid_t), intent(in) :: grid
     integer, intent(inout) :: start(:)
     integer, allocatable, intent(inout) :: buffer(:)
     integer, intent(inout) :: used
-    type(row_cursors_t) :: rows
+    type(box_pool_t) :: pool
     integer :: g
 
-    call init_cursors(rows, grid, kappa * h_max + skin)
+    call init_pool(pool, grid, kappa * h_max + skin)
     do g = first_group, last_group
-      call scan_box(g, group_start, x, h, codes, grid, kappa, skin, h_max, rows, start, buffer, used)
+      call fill_pool(g, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, pool)
+      call keep_from_pool(g, group_start, x, h, kappa, skin, pool, start, buffer, used)
     end do
   end subroutine scan_groups
 
-  !> The rows of boxes a box's territory can reach, one per offset (dy, dz), with each row's
-  !> cursors into the sorted codes (they only move forward, see build_candidates).
-  subroutine init_cursors(rows, grid, radius)
-    type(row_cursors_t), intent(out) :: rows
+  !> Cursors for every row offset (dy, dz) a territory can reach (they only move forward, see
+  !> build_candidates) and an empty pool.
+  subroutine init_pool(pool, grid, radius)
+    type(box_pool_t), intent(out) :: pool
     type(code_grid_t), intent(in) :: grid
     real(dp), intent(in) :: radius
     integer :: d, n_rows
 
-    rows%reach = 0
+    pool%reach = 0
     do d = 1, grid%dim
-      rows%reach(d) = min(ceiling(radius / grid%box, i8), grid%boxes(d))
+      pool%reach(d) = min(ceiling(radius / grid%box, i8), grid%boxes(d))
     end do
-    n_rows = int((2 * rows%reach(2) + 1) * (2 * rows%reach(3) + 1))
-    allocate (rows%first(n_rows), rows%last(n_rows), rows%by(n_rows), rows%bz(n_rows), &
-      rows%next_first(n_rows), rows%next_last(n_rows))
-    rows%first = 1
-    rows%last = 0
-    rows%next_first = 1
-    rows%next_last = 1
-    rows%n = 0
-  end subroutine init_cursors
+    n_rows = int((2 * pool%reach(2) + 1) * (2 * pool%reach(3) + 1))
+    allocate (pool%first(n_rows), pool%last(n_rows))
+    pool%first = 1
+    pool%last = 0
+    pool%n = 0
+    allocate (pool%index(256), pool%inside(256), pool%inside_b(256), pool%second(256), pool%x(256), pool%y(256), &
+      pool%z(256), pool%half_support(256))
+  end subroutine init_pool
 
-  !> Candidates of the particles of box group g, appended to buffer; start(i) = row length.
-  subroutine scan_box(g, group_start, x, h, codes, grid, kappa, skin, h_max, rows, start, buffer, used)
+  !> The pool of box group g: for each row of boxes that the territory of the whole box can
+  !> meet, the part of the row's code run within the territory's chord through the row. The
+  !> territory of the box is the union of its particles' territories: from the box's extent
+  !> (its particles' bounding box), with the largest radius among them.
+  subroutine fill_pool(g, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, pool)
     integer, intent(in) :: g, group_start(:)
-    real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max
+    integer(i8), intent(in) :: box_code(:)   !< code of each box group
+    real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max, slack
+    logical, intent(in) :: in_x_order
     integer(i8), intent(in) :: codes(:)
     type(code_grid_t), intent(in) :: grid
-    type(row_cursors_t), intent(inout) :: rows
-    integer, intent(inout) :: start(:)
-    integer, allocatable, intent(inout) :: buffer(:)
-    integer, intent(inout) :: used
-    integer :: dim, i, j, row, offset, count, first, last, d
-    integer(i8) :: box(3), lo_x, hi_x, by, bz, dy, dz, code_row, plo(3), phi(3)
-    real(dp) :: radius, reach, r2, xi(3), hi_reach, gap2, chord
-    integer(i8) :: xlo, xhi
+    type(box_pool_t), intent(inout) :: pool
+    integer :: dim, offset, first, last, g_first, g_last, m, k, below, not_above
+    integer(i8) :: box(3), lo_x, hi_x, by, bz, dy, dz, code_row, xlo, xhi
+    real(dp) :: radius, lower(3), upper(3), gap2, chord, half_kappa
 
     dim = grid%dim
-    ! Box indices of the group, from its code.
-    box(1) = iand(codes(group_start(g)), axis_span - 1_i8)
-    box(2) = iand(shiftr(codes(group_start(g)), axis_bits), axis_span - 1_i8)
-    box(3) = shiftr(codes(group_start(g)), 2 * axis_bits)
-    lo_x = max(box(1) - rows%reach(1), 0_i8)
-    hi_x = min(box(1) + rows%reach(1), grid%boxes(1) - 1_i8)
-    rows%n = 0
+    half_kappa = kappa * 0.5_dp
+    g_first = group_start(g)
+    g_last = group_start(g + 1) - 1
+    box(1) = iand(codes(g_first), axis_span - 1_i8)
+    box(2) = iand(shiftr(codes(g_first), axis_bits), axis_span - 1_i8)
+    box(3) = shiftr(codes(g_first), 2 * axis_bits)
+    lo_x = max(box(1) - pool%reach(1), 0_i8)
+    hi_x = min(box(1) + pool%reach(1), grid%boxes(1) - 1_i8)
+    lower = 0.0_dp
+    upper = 0.0_dp
+    lower(1:dim) = minval(x(1:dim, g_first:g_last), dim=2)
+    upper(1:dim) = maxval(x(1:dim, g_first:g_last), dim=2)
+    radius = kappa * 0.5_dp * (maxval(h(g_first:g_last)) + h_max) + skin + slack
+    pool%n = 0
+    pool%own = 0
     offset = 0
-    do dz = -rows%reach(3), rows%reach(3)
-      do dy = -rows%reach(2), rows%reach(2)
+    do dz = -pool%reach(3), pool%reach(3)
+      do dy = -pool%reach(2), pool%reach(2)
         offset = offset + 1
         by = box(2) + dy
         bz = box(3) + dz
         if (by < 0 .or. by >= grid%boxes(2) .or. bz < 0 .or. bz >= grid%boxes(3)) cycle
         code_row = axis_span * (by + axis_span * bz)
-        rows%first(offset) = gallop_lower_bound(codes, lo_x + code_row, rows%first(offset))
-        rows%last(offset) = max(gallop_lower_bound(codes, hi_x + code_row + 1_i8, rows%last(offset) + 1) - 1, &
-          rows%first(offset) - 1)
-        if (rows%last(offset) < rows%first(offset)) cycle
-        rows%n = rows%n + 1
-        rows%by(rows%n) = by
-        rows%bz(rows%n) = bz
-        rows%next_first(rows%n) = rows%first(offset)
-        rows%next_last(rows%n) = rows%last(offset)
-      end do
-    end do
-
-    xi = 0.0_dp
-    plo = 0
-    phi = 0
-    do i = group_start(g), group_start(g + 1) - 1
-      ! The particle's own territory, kappa (h_i + h_max)/2 + skin, in boxes.
-      radius = kappa * 0.5_dp * (h(i) + h_max) + skin
-      xi(1:dim) = x(1:dim, i)
-      do d = 2, dim
-        plo(d) = axis_box(xi(d) - radius, d, grid)
-        phi(d) = axis_box(xi(d) + radius, d, grid)
-      end do
-      count = used
-      do row = 1, rows%n
-        if (rows%by(row) < plo(2) .or. rows%by(row) > phi(2) .or. rows%bz(row) < plo(3) .or. &
-            rows%bz(row) > phi(3)) cycle
-        ! The territory's chord through this row of boxes: the sphere is narrower in x for rows
-        ! away from the particle, so fewer boxes of the run need scanning.
+        pool%first(offset) = gallop_lower_bound(box_code, lo_x + code_row, pool%first(offset))
+        pool%last(offset) = max(gallop_lower_bound(box_code, hi_x + code_row + 1_i8, pool%last(offset) + 1) - 1, &
+          pool%first(offset) - 1)
+        if (pool%last(offset) < pool%first(offset)) cycle
+        ! The territory's chord through this row: narrower in x for rows away from the box.
         gap2 = 0.0_dp
-        if (dim >= 2) gap2 = gap_to_box(xi(2), rows%by(row), grid%origin(2), grid%box)**2
-        if (dim >= 3) gap2 = gap2 + gap_to_box(xi(3), rows%bz(row), grid%origin(3), grid%box)**2
+        if (dim >= 2) gap2 = band_gap(lower(2), upper(2), by, grid%origin(2), grid%box)**2
+        if (dim >= 3) gap2 = gap2 + band_gap(lower(3), upper(3), bz, grid%origin(3), grid%box)**2
         if (gap2 >= radius * radius) cycle
         chord = sqrt(radius * radius - gap2)
-        xlo = axis_box(xi(1) - chord, 1, grid)
-        xhi = axis_box(xi(1) + chord, 1, grid)
-        ! The particle's boxes are a contiguous part of the run (codes ascend with bx).
-        first = rows%next_first(row)
-        last = rows%next_last(row)
-        do while (first <= last)
-          if (iand(codes(first), axis_span - 1_i8) >= xlo) exit
-          first = first + 1
-        end do
-        do while (last >= first)
-          if (iand(codes(last), axis_span - 1_i8) <= xhi) exit
-          last = last - 1
-        end do
-        do while (used + (last - first + 1) > size(buffer))
-          call grow(buffer)
-        end do
-        ! Branch-free filter: store every candidate, keep it only when inside the territory.
-        hi_reach = kappa * 0.5_dp * h(i) + skin
+        first = group_start(pool%first(offset))
+        last = group_start(pool%last(offset) + 1) - 1
+        if (in_x_order) then
+          ! The row's run is sorted by x: cut it at the chord's ends.
+          below = 0
+          not_above = 0
+          do k = first, last
+            below = below + merge(1, 0, x(1, k) < lower(1) - chord)
+            not_above = not_above + merge(1, 0, x(1, k) < upper(1) + chord)
+          end do
+          last = first + not_above - 1
+          first = first + below
+        else
+          ! Only whole boxes within the chord (codes ascend with bx).
+          xlo = axis_box(lower(1) - chord, 1, grid)
+          xhi = axis_box(upper(1) + chord, 1, grid)
+          do while (first <= last)
+            if (iand(codes(first), axis_span - 1_i8) >= xlo) exit
+            first = first + 1
+          end do
+          do while (last >= first)
+            if (iand(codes(last), axis_span - 1_i8) <= xhi) exit
+            last = last - 1
+          end do
+        end if
+        m = pool%n
+        if (dy == 0 .and. dz == 0 .and. first <= g_first .and. last >= g_first) pool%own = m + 1 + g_first - first
+        if (m + (last - first + 1) > size(pool%index)) call grow_pool(pool, m + (last - first + 1))
+        ! One pass per row: the runs are short, so one loop beats five array copies.
         select case (dim)
         case (3)
-          do j = first, last
-            reach = hi_reach + kappa * 0.5_dp * h(j)
-            r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2 + (xi(3) - x(3, j))**2
-            buffer(used + 1) = j
-            used = used + merge(1, 0, r2 < reach * reach .and. j /= i)
+          do k = first, last
+            m = m + 1
+            pool%index(m) = k
+            pool%x(m) = x(1, k)
+            pool%y(m) = x(2, k)
+            pool%z(m) = x(3, k)
+            pool%half_support(m) = half_kappa * h(k)
           end do
         case (2)
-          do j = first, last
-            reach = hi_reach + kappa * 0.5_dp * h(j)
-            r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2
-            buffer(used + 1) = j
-            used = used + merge(1, 0, r2 < reach * reach .and. j /= i)
+          do k = first, last
+            m = m + 1
+            pool%index(m) = k
+            pool%x(m) = x(1, k)
+            pool%y(m) = x(2, k)
+            pool%z(m) = 0.0_dp
+            pool%half_support(m) = half_kappa * h(k)
           end do
         case default
-          do j = first, last
-            reach = hi_reach + kappa * 0.5_dp * h(j)
-            r2 = (xi(1) - x(1, j))**2
-            buffer(used + 1) = j
-            used = used + merge(1, 0, r2 < reach * reach .and. j /= i)
+          do k = first, last
+            m = m + 1
+            pool%index(m) = k
+            pool%x(m) = x(1, k)
+            pool%y(m) = 0.0_dp
+            pool%z(m) = 0.0_dp
+            pool%half_support(m) = half_kappa * h(k)
           end do
         end select
+        pool%n = m
       end do
-      count = used - count
-      start(i) = count
     end do
-  end subroutine scan_box
+  end subroutine fill_pool
+
+  !> Room for at least `needed` particles in the pool, keeping its contents.
+  subroutine grow_pool(pool, needed)
+    type(box_pool_t), intent(inout) :: pool
+    integer, intent(in) :: needed
+    integer :: capacity
+    integer, allocatable :: ints(:)
+    real(dp), allocatable :: reals(:)
+
+    capacity = max(2 * size(pool%index), needed)
+    allocate (ints(capacity))
+    ints(1:pool%n) = pool%index(1:pool%n)
+    call move_alloc(ints, pool%index)
+    deallocate (pool%inside, pool%inside_b, pool%second)
+    allocate (pool%inside(capacity), pool%inside_b(capacity), pool%second(capacity))
+    allocate (reals(capacity))
+    reals(1:pool%n) = pool%x(1:pool%n)
+    call move_alloc(reals, pool%x)
+    allocate (reals(capacity))
+    reals(1:pool%n) = pool%y(1:pool%n)
+    call move_alloc(reals, pool%y)
+    allocate (reals(capacity))
+    reals(1:pool%n) = pool%z(1:pool%n)
+    call move_alloc(reals, pool%z)
+    allocate (reals(capacity))
+    reals(1:pool%n) = pool%half_support(1:pool%n)
+    call move_alloc(reals, pool%half_support)
+  end subroutine grow_pool
+
+  !> Candidates of the particles of box group g from its pool, appended to buffer in pool
+  !> order; start(i) = row length. Particles go two at a time: each pool entry is loaded once
+  !> for both, and the two packing chains run side by side.
+  subroutine keep_from_pool(g, group_start, x, h, kappa, skin, pool, start, buffer, used)
+    integer, intent(in) :: g, group_start(:)
+    real(dp), intent(in) :: x(:, :), h(:), kappa, skin
+    type(box_pool_t), intent(inout) :: pool
+    integer, intent(inout) :: start(:)
+    integer, allocatable, intent(inout) :: buffer(:)
+    integer, intent(inout) :: used
+    integer :: i, dim, own, n, count_a, count_b
+    real(dp) :: xa(3), xb(3)
+
+    dim = size(x, 1)
+    n = pool%n
+    xa = 0.0_dp
+    xb = 0.0_dp
+    do i = group_start(g), group_start(g + 1) - 1, 2
+      do while (used + 2 * n > size(buffer))
+        call grow(buffer)
+      end do
+      own = 0
+      if (pool%own > 0) own = pool%own + i - group_start(g)
+      xa(1:dim) = x(1:dim, i)
+      if (i + 1 < group_start(g + 1)) then
+        xb(1:dim) = x(1:dim, i + 1)
+        call keep_inside_two(n, pool%index, pool%x, pool%y, pool%z, pool%half_support, i, own, &
+          xa, kappa * 0.5_dp * h(i) + skin, xb, kappa * 0.5_dp * h(i + 1) + skin, pool%inside, pool%inside_b, &
+          buffer(used + 1:), pool%second, count_a, count_b)
+        buffer(used + count_a + 1:used + count_a + count_b) = pool%second(1:count_b)
+        start(i) = count_a
+        start(i + 1) = count_b
+        used = used + count_a + count_b
+      else
+        call keep_inside(n, pool%index, pool%x, pool%y, pool%z, pool%half_support, xa, &
+          kappa * 0.5_dp * h(i) + skin, i, own, pool%inside, buffer(used + 1:), count_a)
+        start(i) = count_a
+        used = used + count_a
+      end if
+    end do
+  end subroutine keep_from_pool
+
+  !> The pool particles within particle i's territory (reach_ij = own_reach + half_support(j)),
+  !> i itself (pool place own) left out, into kept(1:count). A vectorised pass marks them, a
+  !> second packs them.
+  subroutine keep_inside(n, index, px, py, pz, half_support, xi, own_reach, i, own, inside, kept, count)
+    integer, intent(in) :: n, index(n), i, own
+    real(dp), intent(in) :: px(n), py(n), pz(n), half_support(n), xi(3), own_reach
+    integer, intent(out) :: inside(n)
+    integer, intent(out) :: kept(n)
+    integer, intent(out) :: count
+    integer :: k
+    real(dp) :: reach, r2
+
+    do k = 1, n
+      reach = own_reach + half_support(k)
+      r2 = (xi(1) - px(k))**2 + (xi(2) - py(k))**2 + (xi(3) - pz(k))**2
+      inside(k) = merge(1, 0, r2 < reach * reach)
+    end do
+    call leave_out(n, index, i, own, inside)
+    count = 0
+    do k = 1, n
+      kept(count + 1) = index(k)
+      count = count + inside(k)
+    end do
+  end subroutine keep_inside
+
+  !> keep_inside for particles i (at xa) and i + 1 (at xb, pool place own + 1) together.
+  subroutine keep_inside_two(n, index, px, py, pz, half_support, i, own, xa, reach_a, xb, reach_b, &
+      inside_a, inside_b, kept_a, kept_b, count_a, count_b)
+    integer, intent(in) :: n, index(n), i, own
+    real(dp), intent(in) :: px(n), py(n), pz(n), half_support(n), xa(3), reach_a, xb(3), reach_b
+    integer, intent(out) :: inside_a(n), inside_b(n)
+    integer, intent(out) :: kept_a(n), kept_b(n)
+    integer, intent(out) :: count_a, count_b
+    integer :: k, j
+    real(dp) :: reach, r2
+
+    do k = 1, n
+      reach = reach_a + half_support(k)
+      r2 = (xa(1) - px(k))**2 + (xa(2) - py(k))**2 + (xa(3) - pz(k))**2
+      inside_a(k) = merge(1, 0, r2 < reach * reach)
+      reach = reach_b + half_support(k)
+      r2 = (xb(1) - px(k))**2 + (xb(2) - py(k))**2 + (xb(3) - pz(k))**2
+      inside_b(k) = merge(1, 0, r2 < reach * reach)
+    end do
+    call leave_out(n, index, i, own, inside_a)
+    call leave_out(n, index, i + 1, merge(own + 1, 0, own > 0), inside_b)
+    count_a = 0
+    count_b = 0
+    do k = 1, n
+      j = index(k)
+      kept_a(count_a + 1) = j
+      kept_b(count_b + 1) = j
+      count_a = count_a + inside_a(k)
+      count_b = count_b + inside_b(k)
+    end do
+  end subroutine keep_inside_two
+
+  !> Particle i is in its own box's run, so in the pool (at place own when own > 0): the test
+  !> keeps it, but it is not its own candidate.
+  pure subroutine leave_out(n, index, i, own, inside)
+    integer, intent(in) :: n, index(n), i, own
+    integer, intent(inout) :: inside(n)
+    logical :: found
+
+    found = .false.
+    if (own >= 1 .and. own <= n) found = index(own) == i
+    if (found) then
+      inside(own) = 0
+    else
+      where (index == i) inside = 0
+    end if
+  end subroutine leave_out
 
   !> First index k >= from with codes(k) >= key (size + 1 if none), given codes(from - 1) < key:
   !> steps of 1, 2, 4, ... from `from`, then bisection of the last step. Cost log2 of the
@@ -430,15 +632,16 @@ contains
     b = min(max(int((c - grid%origin(d)) * grid%inverse_box, i8), 0_i8), grid%boxes(d) - 1)
   end function axis_box
 
-  !> Distance from coordinate c to box number b along one axis (0 inside the box).
-  pure real(dp) function gap_to_box(c, b, origin, box) result(gap)
-    real(dp), intent(in) :: c, origin, box
+  !> Distance between the interval [lower, upper] and box number b along one axis (0 if they
+  !> overlap).
+  pure real(dp) function band_gap(lower, upper, b, origin, box) result(gap)
+    real(dp), intent(in) :: lower, upper, origin, box
     integer(i8), intent(in) :: b
-    real(dp) :: lower
+    real(dp) :: band
 
-    lower = origin + real(b, dp) * box
-    gap = max(lower - c, c - (lower + box), 0.0_dp)
-  end function gap_to_box
+    band = origin + real(b, dp) * box
+    gap = max(band - upper, lower - (band + box), 0.0_dp)
+  end function band_gap
 
   !> Local search: the candidates inside the support kappa h_ij become the pair list.
   !> One filtering pass writes each row's survivors over the start of the row's slot in
