@@ -3,11 +3,11 @@
 !>
 !> Global search: space is cut into cubic boxes of side b; a particle's position code packs its
 !> box indices, code = bx + 2^21 by + 2^42 bz (21 bits an axis, counted from the bounding box,
-!> so 2 million boxes an axis instead of the thesis's 1024). Codes are sorted and the particles
-!> reordered into code order. For each particle the boxes met by its expanded territory (the
-!> support plus a skin h_t) form, for each (by, bz), one contiguous run of codes, found by
-!> searching the sorted codes (the thesis bisects; build_candidates gallops from the previous
-!> box's run); the particles in these runs within the territory are its candidates.
+!> so 2 million boxes an axis instead of the thesis's 1024). Codes are sorted (within a box by x)
+!> and the particles reordered into that order. For each particle the boxes met by its expanded
+!> territory (the support plus a skin h_t) form, for each (by, bz), one contiguous run of codes,
+!> found by searching the sorted codes (the thesis bisects; build_candidates gallops from the
+!> previous box's run); the particles in these runs within the territory are its candidates.
 !> Local search (every step): candidates within the actual support kappa h_ij, with
 !> h_ij = (h_i + h_j)/2, are the pairs.
 module position_code
@@ -182,12 +182,20 @@ contains
   end subroutine order_boxes_by_x
 
   !> Candidates of every particle: the particles within kappa h_ij + skin, found in the code
-  !> runs of the boxes that the territory meets. x and codes are in code order, so the particles
-  !> of one box are consecutive and the runs are found once per box and shared by its particles.
-  !> Each row offset (dy, dz) keeps a cursor into the sorted codes: the keys of one offset only
-  !> grow from box to box in code order, so each search gallops forward from where the last one
-  !> ended instead of bisecting the whole array. Each thread fills the rows of a contiguous
-  !> range of boxes into its own buffer, so the lists are the same for any thread count.
+  !> runs of the boxes that the territory meets. x and codes are in the order sort_codes left
+  !> them, so the particles of one box are consecutive and each row of boxes is sorted by x.
+  !> Work goes box by box: the runs are found once per box, cut to the chord of the box's
+  !> territory and copied into a pool that every particle of the box is tested against
+  !> (fill_pool, keep_from_pool): one long vectorised loop a particle instead of a short loop
+  !> per row, at the price of testing the particles the box's territory holds beyond the
+  !> particle's own: about 320 tests a particle for 80 kept on a jittered lattice with
+  !> h = 1.2 spacing, against 280 when each particle scanned its own rows, but at 2.5 times
+  !> the speed. Each row offset (dy, dz) keeps a cursor into the box
+  !> codes: the keys of one offset only grow from box to box in code order, so each search
+  !> gallops forward from where the last one ended instead of bisecting the whole array. Each
+  !> thread fills the rows of a contiguous range of boxes into its own buffer, so the lists are
+  !> the same for any thread count; a candidate's place in its row follows the pool, which
+  !> depends only on the box.
   subroutine build_candidates(x, h, codes, grid, kappa, skin, start, candidates, buffers)
     !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads, omp_get_max_threads
     real(dp), intent(in) :: x(:, :), h(:), kappa, skin
@@ -339,9 +347,9 @@ contains
     integer(i8), intent(in) :: codes(:)
     type(code_grid_t), intent(in) :: grid
     type(box_pool_t), intent(inout) :: pool
-    integer :: dim, offset, first, last, g_first, g_last, m, k, below, not_above
+    integer :: dim, offset, first, last, g_first, g_last, m, k, below, not_above, d
     integer(i8) :: box(3), lo_x, hi_x, by, bz, dy, dz, code_row, xlo, xhi
-    real(dp) :: radius, lower(3), upper(3), gap2, chord, half_kappa
+    real(dp) :: radius, lower(3), upper(3), gap2, chord, half_kappa, h_box
 
     dim = grid%dim
     half_kappa = kappa * 0.5_dp
@@ -354,9 +362,17 @@ contains
     hi_x = min(box(1) + pool%reach(1), grid%boxes(1) - 1_i8)
     lower = 0.0_dp
     upper = 0.0_dp
-    lower(1:dim) = minval(x(1:dim, g_first:g_last), dim=2)
-    upper(1:dim) = maxval(x(1:dim, g_first:g_last), dim=2)
-    radius = kappa * 0.5_dp * (maxval(h(g_first:g_last)) + h_max) + skin + slack
+    lower(1:dim) = x(1:dim, g_first)
+    upper(1:dim) = x(1:dim, g_first)
+    h_box = h(g_first)
+    do k = g_first + 1, g_last
+      do d = 1, dim
+        lower(d) = min(lower(d), x(d, k))
+        upper(d) = max(upper(d), x(d, k))
+      end do
+      h_box = max(h_box, h(k))
+    end do
+    radius = kappa * 0.5_dp * (h_box + h_max) + skin + slack
     pool%n = 0
     pool%own = 0
     offset = 0
@@ -644,8 +660,8 @@ contains
   end function band_gap
 
   !> Local search: the candidates inside the support kappa h_ij become the pair list.
-  !> One filtering pass writes each row's survivors over the start of the row's slot in
-  !> `kept` (laid out like the candidates, so rows never overlap and threads need no buffers);
+  !> A filtering pass writes each row's survivors over the start of the row's slot in `kept`
+  !> (laid out like the candidates, so rows never overlap and threads need no buffers);
   !> a copy pass then packs the rows into the pair list and evaluates the kernel of each pair
   !> (kernel_id > 0). `kept` is kept by the caller between steps.
   subroutine candidates_to_pairs(x, h, kappa, start, candidates, pairs, kernel_id, kept)
@@ -654,8 +670,8 @@ contains
     type(pair_list_t), intent(inout) :: pairs
     integer, intent(in) :: kernel_id   !< kernel for W_ij and its gradient; 0: the pairs alone
     integer, allocatable, intent(inout) :: kept(:)
-    integer :: n, i, j, k, count, dim, first
-    integer, allocatable :: counts(:)
+    integer :: n, i, j, k, count, dim, first, longest
+    integer, allocatable :: counts(:), inside(:)
     real(dp) :: reach, r2, half_kappa, xi(3)
 
     n = size(x, 2)
@@ -667,41 +683,52 @@ contains
     if (.not. allocated(kept)) allocate (kept(max(start(n + 1) - 1 + (start(n + 1) - 1) / 8, 1)))
     half_kappa = 0.5_dp * kappa
     xi = 0.0_dp
-    ! Branch-free: every candidate is stored, the count only moves on for those inside.
-    !$omp parallel do default(none) shared(x, h, half_kappa, start, candidates, counts, n, dim, kept) &
-    !$omp private(i, j, k, count, reach, r2, xi) schedule(static) if(n >= parallel_pairs)
+    ! Two passes a row: the distance tests, vectorised (gathers), mark the candidates inside;
+    ! the marked ones are then packed, with no branch on the test.
+    longest = 0
     do i = 1, n
-      count = start(i)
+      longest = max(longest, start(i + 1) - start(i))
+    end do
+    !$omp parallel default(none) shared(x, h, half_kappa, start, candidates, counts, n, dim, kept, longest) &
+    !$omp private(i, j, k, count, reach, r2, xi, inside, first) if(n >= parallel_pairs)
+    allocate (inside(longest))
+    !$omp do schedule(static)
+    do i = 1, n
+      first = start(i)
       xi(1:dim) = x(1:dim, i)
       select case (dim)
       case (3)
-        do k = start(i), start(i + 1) - 1
-          j = candidates(k)
+        do k = 1, start(i + 1) - first
+          j = candidates(first + k - 1)
           reach = half_kappa * (h(i) + h(j))
           r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2 + (xi(3) - x(3, j))**2
-          kept(count) = j
-          count = count + merge(1, 0, r2 < reach * reach)
+          inside(k) = merge(1, 0, r2 < reach * reach)
         end do
       case (2)
-        do k = start(i), start(i + 1) - 1
-          j = candidates(k)
+        do k = 1, start(i + 1) - first
+          j = candidates(first + k - 1)
           reach = half_kappa * (h(i) + h(j))
           r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2
-          kept(count) = j
-          count = count + merge(1, 0, r2 < reach * reach)
+          inside(k) = merge(1, 0, r2 < reach * reach)
         end do
       case default
-        do k = start(i), start(i + 1) - 1
-          j = candidates(k)
+        do k = 1, start(i + 1) - first
+          j = candidates(first + k - 1)
           reach = half_kappa * (h(i) + h(j))
           r2 = (xi(1) - x(1, j))**2
-          kept(count) = j
-          count = count + merge(1, 0, r2 < reach * reach)
+          inside(k) = merge(1, 0, r2 < reach * reach)
         end do
       end select
-      counts(i) = count - start(i)
+      count = first
+      do k = 1, start(i + 1) - first
+        kept(count) = candidates(first + k - 1)
+        count = count + inside(k)
+      end do
+      counts(i) = count - first
     end do
-    !$omp end parallel do
+    !$omp end do
+    deallocate (inside)
+    !$omp end parallel
 
     call set_rows(pairs, counts, dim)
 
