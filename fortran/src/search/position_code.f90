@@ -250,9 +250,9 @@ contains
     end if
     if (.not. allocated(buffers)) allocate (buffers(max_threads))
 
-    !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, group_start, box_code, &
-    !$omp n_groups, start, candidates, n, buffers, spare) private(thread, threads, first_group, last_group, used, i, k) &
-    !$omp if(n >= parallel_pairs)
+    !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, group_start, &
+    !$omp box_code, n_groups, start, candidates, n, buffers, spare) &
+    !$omp private(thread, threads, first_group, last_group, used, i, k) if(n >= parallel_pairs)
     thread = 0
     threads = 1
     !$ thread = omp_get_thread_num()
