@@ -67,8 +67,7 @@ def frame_at_volume(times, volume, wanted, after):
 
 
 def measure(results, case):
-    from test_silo import (BULK_DENSITY, beverloo_rate, discharged_mass, flow_measures,
-                           janssen_wall_pressure, wall_stresses)
+    from test_silo import BULK_DENSITY, beverloo_rate, discharged_mass, flow_measures, janssen_comparison
 
     g = geometry(case)
     dx, radius = g["spacing"], g["radius"]
@@ -96,20 +95,13 @@ def measure(results, case):
 
     # the wall pressure at rest, just before the gate opens
     settled = int(np.nonzero(times < g["open_time"])[0][-1])
-    depth, wall, vertical = wall_stresses(results.frame(settled), radius, dx)
-    use = (depth > 2 * dx) & (depth < g["fill_height"] - 2 * dx)
-    ratio = float(np.sum(wall[use] * vertical[use]) / np.sum(vertical[use] ** 2))
-    janssen = janssen_wall_pressure(depth, 2.0 * radius, g["friction"], ratio)
-    deep = use & (depth > 0.2 * g["fill_height"])
-    # friction the wall actually carries: a slice's balance d(sigma_v)/d(depth) = rho g - 4 tau / D
-    shear = 0.5 * radius * (BULK_DENSITY * 9.81 - np.gradient(vertical, depth))
-    mobilised = float(np.median(shear[deep] / wall[deep]))
-    worst = float(np.abs(wall[deep] / janssen[deep] - 1.0).max())
+    janssen = janssen_comparison(results.frame(settled), radius, dx, g["fill_height"], g["friction"])
+    ratio, worst, mobilised = janssen["lateral_ratio_K"], janssen["worst"], janssen["mobilised_friction"]
     report["wall_pressure"] = {"frame_time": float(times[settled]), "lateral_ratio_K": ratio,
                                "friction": g["friction"], "worst_relative_error_below_20pct_depth": worst,
                                "mobilised_friction_median": mobilised,
-                               "depth": depth.tolist(), "wall_pressure": wall.tolist(),
-                               "vertical_stress": vertical.tolist(), "janssen": janssen.tolist(),
+                               **{key: janssen[key].tolist() for key in
+                                  ("depth", "wall_pressure", "vertical_stress", "janssen")},
                                "check": "PASS" if worst <= 0.1 else "FAIL",
                                "tolerance": "issue 6: within 10 % of Janssen for the wall friction and the measured K"}
 

@@ -1,6 +1,7 @@
 """Silo discharge, axisymmetric (cases/silo_lab_axisymmetric.nml, a coarse version): the walls,
-friction, gate opening, particle removal and the Krieg model working together. Quantitative
-checks against Beverloo and Janssen belong to the full-size silo (issue 6, bench)."""
+friction, gate opening, particle removal and the Krieg model working together; and the wall
+pressure of the full-size silo's settled fill (cases/silo_axisymmetric.nml at twice its spacing)
+against Janssen's. The discharge against Beverloo belongs to the full-size silo (issue 6, bench)."""
 import numpy as np
 import pytest
 
@@ -56,6 +57,25 @@ def wall_stresses(frame, radius, dx):
         vertical.append(-np.sum(sigma_zz[in_row] * mass[in_row]) / mass[in_row].sum())
     order = np.argsort(depth)
     return np.array(depth)[order], np.array(wall)[order], np.array(vertical)[order]
+
+
+def janssen_comparison(frame, radius, dx, fill_height, friction):
+    """The settled fill's wall pressure against Janssen's (issue 6), from wall_stresses: K measured
+    from the stresses (least-squares ratio of the wall pressure to the section's mean vertical
+    stress over the rows more than two spacings from the top and the floor), Janssen's wall
+    pressure for that K and the wall friction, the largest relative difference from it below a
+    fifth of the fill's height, and the friction the wall actually carries there: a slice's
+    vertical balance d(sigma_v)/d(depth) = rho g - 4 tau_w / D gives tau_w, and the median of
+    tau_w / p_h is the mobilised friction (Janssen assumes it is mu)."""
+    depth, wall, vertical = wall_stresses(frame, radius, dx)
+    use = (depth > 2 * dx) & (depth < fill_height - 2 * dx)
+    ratio = float(np.sum(wall[use] * vertical[use]) / np.sum(vertical[use] ** 2))
+    janssen = janssen_wall_pressure(depth, 2.0 * radius, friction, ratio)
+    deep = use & (depth > 0.2 * fill_height)
+    shear = 0.5 * radius * (BULK_DENSITY * 9.81 - np.gradient(vertical, depth))
+    return {"depth": depth, "wall_pressure": wall, "vertical_stress": vertical, "janssen": janssen,
+            "lateral_ratio_K": ratio, "mobilised_friction": float(np.median(shear[deep] / wall[deep])),
+            "worst": float(np.abs(wall[deep] / janssen[deep] - 1.0).max())}
 
 
 def flow_measures(frame, radius, outlet_radius, dx):
@@ -126,3 +146,70 @@ def test_funnel_flow_draws_the_centre_down_first(silo):
     # under 0.1 mm; hence 2 mm and the ratio to the wall.
     assert drop[centre & upper].mean() > 0.002
     assert drop[centre & upper].mean() > 20 * max(drop[wall & upper].mean(), 1e-5)
+
+
+def janssen_column(spacing):
+    """The full-size silo (cases/silo_axisymmetric.nml: fill, Krieg pellets, wall friction and its
+    settling - the wall slid up past the fill until stop_time, near-critical damping) at another
+    spacing, on a closed floor, up to the end of the damping: the state in which the gate opens."""
+    case = Case.from_file(CASES / "silo_axisymmetric.nml")
+    fill, wall = case.particles[0], case.particles[1]
+    floor = next(group for group in case.particles[2:] if np.allclose(group["wall_normal"], [0, 1]) and
+                 not group.get("open_time"))
+    radius, top = fill["x_max"][0], wall["x_max"][1]
+    fill["spacing"] = spacing
+    wall.update(spacing=spacing, x_max=[radius + 3 * spacing, top])
+    floor.update(spacing=spacing, x_min=[0.0, -3 * spacing], x_max=[radius + 3 * spacing, 0.0])
+    case.particles[:] = [fill, wall, floor]
+    case.run["t_end"] = case.run["damping_time"]
+    case.run["output_interval"] = 0.05
+    return case
+
+
+def settled_against_janssen(spacing):
+    """Run janssen_column(spacing) and compare its last frame with Janssen (janssen_comparison)."""
+    case = janssen_column(spacing)
+    fill, wall = case.particles[0], case.particles[1]
+    results = run(case)
+    measured = janssen_comparison(results.frame(-1), fill["x_max"][0], spacing, fill["x_max"][1],
+                                  wall["friction"])
+    return results, case, measured
+
+
+def test_settled_fill_carries_its_weight_on_the_wall_friction():
+    """Janssen assumes the wall friction fully mobilised (tau_w = mu p_h). A fill settling from a
+    stress-free start against a wall at rest barely slipped: the wall carried 0.09 of the wall
+    pressure in friction (full size; 0.12 in the lab silo) and the pressure was 44 % off Janssen's.
+    With the wall slid up past the fill while it settles, at 0.1 m (21 rings across; the bench
+    runs 0.05 m) the friction below a fifth of the height is 0.96 mu and the largest difference
+    from Janssen 10.8 % (9.9 % at 0.05 m, test_full_size_silo_wall_pressure_is_janssens): the rest
+    is K, which rises with depth (0.48 near the top to 0.57 above the floor) where Janssen takes
+    one value, and the rows next to the floor."""
+    results, case, measured = settled_against_janssen(0.1)
+    fill, wall = case.particles[0], case.particles[1]
+    last = results.frame(-1)
+    real = last["type"] == 1
+    # at rest; the wall moved up by its speed times stop_time and then stopped
+    assert np.hypot(last["vx"][real], last["vy"][real]).max() < 0.01
+    first = results.frame(0)
+    # the wall above the floor (same ids in the same order: nothing was removed)
+    shell = (first["type"] == 2) & (first["x"] > fill["x_max"][0]) & (first["y"] > 0.0)
+    lift = last["y"][shell] - first["y"][shell]
+    assert np.allclose(lift, wall["velocity"][1] * wall["stop_time"], rtol=0.02)
+    times = np.array([results.time(k) for k in range(len(results))])
+    after_stop = results.frame(int(np.argmin(np.abs(times - 0.4))))
+    assert np.array_equal(after_stop["y"][shell], last["y"][shell])
+    assert measured["mobilised_friction"] > 0.9 * wall["friction"]
+    # a guard at this spacing (10.8 % measured); the 10 % of issue 6 at the bench's spacing below
+    assert measured["worst"] < 0.12
+
+
+@pytest.mark.validation
+def test_full_size_silo_wall_pressure_is_janssens():
+    """Issue 6: the wall pressure before the gate opens within 10 % of Janssen's for the wall
+    friction and the K measured from the stresses, at the full-size silo's own spacing (0.05 m,
+    the bench's run up to the end of the damping; about 40 s). Measured 9.9 % (K 0.538, friction
+    mobilised 0.29): little margin."""
+    _, case, measured = settled_against_janssen(0.05)
+    assert measured["mobilised_friction"] > 0.9 * case.particles[1]["friction"]
+    assert measured["worst"] < 0.1

@@ -302,6 +302,8 @@ def test_ring_layout_holds_the_mass_of_the_region(tmp_path):
     ("  start_time = 0.1\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'start_time' is not used by particles that are not a wall"),
     ("  wall_facing = 'away'\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'wall_facing' is not used by particles that are not a wall"),
     ("", "  wall_facing = 'axis'\n  layout = 'rings'\n  start_time = 0.2\n  reverse_time = 0.1\n", "must come after start_time"),
+    ("", "  wall_facing = 'axis'\n  layout = 'rings'\n  reverse_time = 0.2\n  stop_time = 0.1\n", "stop_time = 0.1 must come after start_time and reverse_time"),
+    ("  stop_time = 0.1\n", "  wall_facing = 'axis'\n  layout = 'rings'\n", "'stop_time' is not used by particles that are not a wall"),
 ])
 def test_round_wall_input_is_checked(tmp_path, column, wall, message):
     from pysph_fortran import Simulation

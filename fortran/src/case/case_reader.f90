@@ -878,10 +878,19 @@ contains
           to_text(generator%start_time) // ' (the wall reverses the motion it started)')
         return
       end if
+      call get_real(context, table, 'stop_time', generator%stop_time, case, error)
+      if (allocated(error)) return
+      if (generator%stop_time > 0.0_dp .and. generator%stop_time <= max(generator%start_time, &
+          generator%reverse_time)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'stop_time')) // &
+          '&particles: stop_time = ' // to_text(generator%stop_time) // ' must come after start_time and ' // &
+          'reverse_time (the wall stops the motion it has)')
+        return
+      end if
     else
       call check_parameters_for(context, 'particles that are not a wall', [character(len=12) ::], &
         [character(len=12) :: 'wall_normal', 'friction', 'open_time', 'reverse_time', 'start_time', &
-        'wall_facing', 'corner_normal'], error)
+        'stop_time', 'wall_facing', 'corner_normal'], error)
       if (allocated(error)) return
     end if
   end subroutine read_generator

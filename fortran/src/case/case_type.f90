@@ -109,6 +109,7 @@ module case_type
     real(dp) :: open_time = 0.0_dp        !< 0 = never opens
     real(dp) :: reverse_time = 0.0_dp     !< 0 = never reverses
     real(dp) :: start_time = 0.0_dp       !< 0 = moves from the start
+    real(dp) :: stop_time = 0.0_dp        !< 0 = never stops
     !> disc/cylinder walls: normals radially toward the axis (+1) or away from it (-1); 0 = wall_normal
     integer :: wall_facing = 0
     logical :: rings = .false.            !< disc/cylinder: concentric rings instead of a lattice

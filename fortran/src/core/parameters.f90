@@ -267,6 +267,10 @@ contains
       entry('particles', 'start_time', kind_real, 's', '0', &
             'wall: the wall rests until this time, then moves at its velocity (a second loading stage)', &
             ge=0.0_dp), &
+      entry('particles', 'stop_time', kind_real, 's', '0', &
+            'wall: time from which the wall rests (a motion during settling only: a silo wall slid ' // &
+            'past its fill to mobilise the wall friction); after start_time and reverse_time; 0 = never', &
+            ge=0.0_dp), &
       entry('particles', 'wall_facing', kind_string, '-', '', &
             'disc or cylinder wall (layout rings): each particle''s normal points radially toward the ' // &
             'axis (material inside: a silo, a die) or away from it (material outside: a pillar); ' // &

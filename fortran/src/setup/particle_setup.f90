@@ -113,6 +113,7 @@ contains
             p%wall_friction(next) = gen%friction
             if (gen%open_time > 0.0_dp) p%wall_open_time(next) = gen%open_time
             if (gen%reverse_time > 0.0_dp) p%wall_reverse_time(next) = gen%reverse_time
+            if (gen%stop_time > 0.0_dp) p%wall_stop_time(next) = gen%stop_time
             if (gen%start_time > 0.0_dp) then
               p%wall_start_time(next) = gen%start_time
               p%wall_start_velocity(1:dim, next) = p%v(1:dim, next)

@@ -278,6 +278,12 @@ contains
           sim%p%v_half(1:dim, i) = sim%p%wall_start_velocity(1:dim, i)
           sim%p%wall_start_time(i) = huge(1.0_dp)
         end if
+        ! walls that stop: from the step that reaches stop_time on, the wall rests
+        if (sim%time >= sim%p%wall_stop_time(i) * (1.0_dp - 1.0e-12_dp)) then
+          sim%p%v(1:dim, i) = 0.0_dp
+          sim%p%v_half(1:dim, i) = 0.0_dp
+          sim%p%wall_stop_time(i) = huge(1.0_dp)
+        end if
       end do
     end if
     allocate (keep(sim%p%n))

@@ -60,6 +60,8 @@ module particles
     real(dp), allocatable :: corner_normal(:, :), corner_offset(:, :)
     !> a wall that starts late rests until wall_start_time, then moves at wall_start_velocity
     real(dp), allocatable :: wall_start_time(:), wall_start_velocity(:, :)
+    !> a wall that stops rests from wall_stop_time on
+    real(dp), allocatable :: wall_stop_time(:)
     real(dp), allocatable :: contact_force(:), contact_normal(:, :), contact_friction(:)
     real(dp), allocatable :: contact_velocity(:, :)
   end type particles_t
@@ -114,6 +116,8 @@ contains
     p%wall_reverse_time = huge(1.0_dp)
     p%wall_start_time = huge(1.0_dp)
     p%wall_start_velocity = 0.0_dp
+    allocate (p%wall_stop_time(n_wall))
+    p%wall_stop_time = huge(1.0_dp)
     allocate (p%contact_force(n_wall), p%contact_normal(dim, n_wall), p%contact_friction(n_wall))
     allocate (p%corner_normal(dim, n_wall), p%corner_offset(dim, n_wall))
     p%corner_normal = 0.0_dp; p%corner_offset = 0.0_dp
@@ -183,6 +187,7 @@ contains
       p%wall_reverse_time = p%wall_reverse_time(order)
       p%wall_start_time = p%wall_start_time(order)
       p%wall_start_velocity = p%wall_start_velocity(:, order)
+      p%wall_stop_time = p%wall_stop_time(order)
       p%contact_force = p%contact_force(order)
       p%contact_normal = p%contact_normal(:, order)
       p%contact_friction = p%contact_friction(order)
