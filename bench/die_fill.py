@@ -164,7 +164,7 @@ def plot_stepped(rows, density_image, flow_image):
     fig.savefig(density_image, dpi=120)
     plt.close(fig)
 
-    fig, axes = plt.subplots(len(rows), 6, figsize=(18, 3.2 * len(rows)), squeeze=False)
+    fig, axes = plt.subplots(len(rows), 6, figsize=(18, 2.9 * len(rows)), squeeze=False, layout="constrained")
     for line, (direction, row) in zip(axes, rows.items()):
         with Results(row["results"]) as results:
             frames = np.linspace(0, len(results) - 1, 6).round().astype(int)
@@ -173,7 +173,7 @@ def plot_stepped(rows, density_image, flow_image):
                                     f"{direction}, t = {results.time(int(k)) * 1e3:.0f} ms")
                 ax.set_xlim(-12, 40)
                 ax.set_ylim(-26, 14)
-    fig.colorbar(shown, ax=axes, label="density (kg/m$^3$)", shrink=0.6)
+    fig.colorbar(shown, ax=axes, label="density (kg/m$^3$)", shrink=0.8)
     fig.suptitle("Stepped die, flow at 200 mm/s (thesis Paper B, Figure 6)")
     fig.savefig(flow_image, dpi=100)
     plt.close(fig)

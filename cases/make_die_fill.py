@@ -49,7 +49,10 @@ density, against Wu & Cocks's delta = (167.6 / v)^1.2:
     250        0.619       0.510 (-18 %)       0.496 (-20 %)        0.458     0.430      0.578 (-7 %)
     300        0.497       0.352 (-29 %)       0.358 (-28 %)        0.358     0.412      0.405 (-19 %)
 
-(1 mm is five particles across the die; at 1 mm, 200 mm/s, continuity density gives 0.765.)
+(1 mm is five particles across the die; at 1 mm, 200 mm/s, continuity density gives 0.765. The
+table is session 6's; `python bench/die_fill.py` reran 0.5 mm in session 7 at 150 / 200 / 250 /
+300 / 350 mm/s: reading p 0.997 / 0.845 / 0.509 / 0.353 / 0.329, reading I1 0.979 / 0.791 /
+0.473 / 0.365 / 0.302, against 1.000 / 0.809 / 0.619 / 0.497 / 0.413.)
 At 0.5 mm neither reading meets issue 7's 10 % at 250 and 300 mm/s, and they differ little:
 the fill ratio falls about as v^-2 between 200 and 300 mm/s (p v^-2.2, I1 v^-1.9) against
 the experiments' v^-1.2. It is not converged in the spacing, though: at 250 mm/s (reading p)
