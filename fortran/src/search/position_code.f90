@@ -462,7 +462,6 @@ contains
     integer, intent(in) :: needed
     integer :: capacity
     integer, allocatable :: ints(:)
-    real(dp), allocatable :: reals(:)
 
     capacity = max(2 * size(pool%index), needed)
     allocate (ints(capacity))
@@ -470,19 +469,22 @@ contains
     call move_alloc(ints, pool%index)
     deallocate (pool%inside, pool%inside_b, pool%second)
     allocate (pool%inside(capacity), pool%inside_b(capacity), pool%second(capacity))
-    allocate (reals(capacity))
-    reals(1:pool%n) = pool%x(1:pool%n)
-    call move_alloc(reals, pool%x)
-    allocate (reals(capacity))
-    reals(1:pool%n) = pool%y(1:pool%n)
-    call move_alloc(reals, pool%y)
-    allocate (reals(capacity))
-    reals(1:pool%n) = pool%z(1:pool%n)
-    call move_alloc(reals, pool%z)
-    allocate (reals(capacity))
-    reals(1:pool%n) = pool%half_support(1:pool%n)
-    call move_alloc(reals, pool%half_support)
+    call grow_kept(pool%x, pool%n, capacity)
+    call grow_kept(pool%y, pool%n, capacity)
+    call grow_kept(pool%z, pool%n, capacity)
+    call grow_kept(pool%half_support, pool%n, capacity)
   end subroutine grow_pool
+
+  !> Reallocate `values` to `capacity` entries, keeping the first `n`.
+  subroutine grow_kept(values, n, capacity)
+    real(dp), allocatable, intent(inout) :: values(:)
+    integer, intent(in) :: n, capacity
+    real(dp), allocatable :: grown(:)
+
+    allocate (grown(capacity))
+    grown(1:n) = values(1:n)
+    call move_alloc(grown, values)
+  end subroutine grow_kept
 
   !> Candidates of the particles of box group g from its pool, appended to buffer in pool
   !> order; start(i) = row length. Particles go two at a time: each pool entry is loaded once
