@@ -143,7 +143,8 @@ def test_funnel_flow_draws_the_centre_down_first(silo):
     # wall much less. The discharge is intermittent (arches form and break), so how far the core
     # has come by 1 s depends on round-off: a change of the kernel's arithmetic alone (same
     # formula, another order of operations) moved it from 10.2 mm to 3.9 mm, the wall's staying
-    # under 0.1 mm; hence 2 mm and the ratio to the wall.
+    # under 0.1 mm; hence 2 mm and the ratio to the wall. (With the settling that slides the
+    # silo wall up, session 7: 3.8 mm, the wall 0.08 mm.)
     assert drop[centre & upper].mean() > 0.002
     assert drop[centre & upper].mean() > 20 * max(drop[wall & upper].mean(), 1e-5)
 
