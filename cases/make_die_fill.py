@@ -52,7 +52,12 @@ density, against Wu & Cocks's delta = (167.6 / v)^1.2:
 (1 mm is five particles across the die; at 1 mm, 200 mm/s, continuity density gives 0.765. The
 table is session 6's; `python bench/die_fill.py` reran 0.5 mm in session 7 at 150 / 200 / 250 /
 300 / 350 mm/s: reading p 0.997 / 0.845 / 0.509 / 0.353 / 0.329, reading I1 0.979 / 0.791 /
-0.473 / 0.365 / 0.302, against 1.000 / 0.809 / 0.619 / 0.497 / 0.413.)
+0.473 / 0.365 / 0.302, against 1.000 / 0.809 / 0.619 / 0.497 / 0.413. At 0.25 mm (reading p, 13833
+particles, about 12 min a run on one thread): 250 mm/s 0.578 (-6.6 %), 300 mm/s 0.398 (-19.9 %),
+the same as at 0.35 mm: converged there, so the shortfall at 300 mm/s is the model's. Without
+artificial stress 250 mm/s at 0.5 mm gives 0.504, with it 0.509: not the cause. In the 0.5 mm
+runs the powder over the die bridges the opening as one layer, pushed along by the shoe's rear
+wall, and the die fills through a stream one or two particles wide along its far wall.)
 At 0.5 mm neither reading meets issue 7's 10 % at 250 and 300 mm/s, and they differ little:
 the fill ratio falls about as v^-2 between 200 and 300 mm/s (p v^-2.2, I1 v^-1.9) against
 the experiments' v^-1.2. It is not converged in the spacing, though: at 250 mm/s (reading p)
