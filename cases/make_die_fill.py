@@ -53,7 +53,7 @@ density, against Wu & Cocks's delta = (167.6 / v)^1.2:
 table is session 6's; `python bench/die_fill.py` reran 0.5 mm in session 7 at 150 / 200 / 250 /
 300 / 350 mm/s: reading p 0.997 / 0.845 / 0.509 / 0.353 / 0.329, reading I1 0.979 / 0.791 /
 0.473 / 0.365 / 0.302, against 1.000 / 0.809 / 0.619 / 0.497 / 0.413. At 0.25 mm (reading p, 13833
-particles, about 12 min a run on one thread): 250 mm/s 0.578 (-6.6 %), 300 mm/s 0.398 (-19.9 %),
+particles, about 20 min a run on one thread with the machine shared): 250 mm/s 0.578 (-6.6 %), 300 mm/s 0.398 (-19.9 %),
 the same as at 0.35 mm: converged there, so the shortfall at 300 mm/s is the model's. Without
 artificial stress 250 mm/s at 0.5 mm gives 0.504, with it 0.509: not the cause. In the 0.5 mm
 runs the powder over the die bridges the opening as one layer, pushed along by the shoe's rear
@@ -79,7 +79,7 @@ Wu & Cocks's measurements (thesis Table 1: WN 1.0148 / 0.9816 / 0.9985, NW 1.012
     spacing   WN: wide / narrow / top      NW: wide / narrow / top      one run, one thread
     1 mm      0.993 / 1.006 / 1.001        1.000 / 0.955 / 1.005        25 s
     0.75 mm   0.994 / 0.995 / 1.002        0.992 / 0.948 / 1.008        60 s
-    0.5 mm    0.998 / 0.981 / 1.003        0.999 / 0.960 / 1.005        3.5 min
+    0.5 mm    0.998 / 0.981 / 1.003        0.999 / 0.960 / 1.005        2.6 min
 
 At 0.5 mm every section is within 1.7 % of the experiment and the narrow section is the lowest
 in both directions, lower in NW than in WN as measured; at 0.75 mm and 1 mm the WN narrow

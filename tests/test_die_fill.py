@@ -121,7 +121,7 @@ def test_stepped_die_section_densities_at_0_75_mm(sphsim, tmp_path):
 
 @pytest.mark.validation
 def test_stepped_die_section_densities_at_0_5_mm(sphsim, tmp_path):
-    """Issue 7's check at 0.5 mm (six particles across the narrow section; about 4 minutes
+    """Issue 7's check at 0.5 mm (six particles across the narrow section; about 3 minutes
     a direction): in both directions the bottom narrow section has the lowest density, as the
     experiments show, and each section is within 3 % of the measured value (measured: WN 0.998
     / 0.981 / 1.003, NW 0.999 / 0.960 / 1.005)."""
