@@ -33,8 +33,10 @@ REPO = HERE.parent
 
 H_FACTOR = 1.2          # h / lattice spacing for the lattice benchmark
 JITTER = 0.1            # Gaussian jitter / spacing
-BOX_FACTOR = 1.5        # position-code box side / max h (thesis value)
 SKIN_FACTOR = 0.3       # territory expansion / max h (solver default)
+BOX_FACTOR = 0.0        # position-code box side / max h: 0 = the solver default, the territory
+BOX_SIDE = 2.0 + SKIN_FACTOR   # radius (support 2 h + skin), resolved: 2.3 h
+THESIS_BOX_FACTOR = 1.5  # the thesis's box side, timed beside it in the phases part
 SEED = 20070101
 
 # Thesis (Gustafsson 2007, Table 2): Taylor bar, 2.0 GHz Intel Centrino Duo, CPU seconds a step.
@@ -92,7 +94,7 @@ def resort_case(n: int, sigma: float, seed: int = SEED):
     if sigma > 0:
         rng = np.random.default_rng(seed + 7 * n + int(round(sigma * 1e6)))
         x_after += sigma * rng.standard_normal(x_after.shape)
-    box = BOX_FACTOR * H_FACTOR
+    box = BOX_SIDE * H_FACTOR
     order = np.argsort(position_codes(x_before, box), kind="stable")
     codes = position_codes(x_after[:, order], box)
     new_rank = np.empty(n, dtype=np.int64)
@@ -235,7 +237,7 @@ def worker(spec: dict) -> dict:
 
     api = load_api(out)
     if kind == "phases":
-        phases = api.api_time_phases(BOX_FACTOR, SKIN_FACTOR, x, h, spec["repeats"])
+        phases = api.api_time_phases(spec.get("box_factor", BOX_FACTOR), SKIN_FACTOR, x, h, spec["repeats"])
         out["phases_s"] = dict(zip(PHASE_NAMES, (float(t) for t in phases)))
         out["full_s"] = float(sum(phases))
         return out
@@ -276,7 +278,7 @@ def worker_resort(spec: dict, out: dict) -> dict:
     for sort in spec["sorts"]:
         best, used, descents, repeats, t_sum = math.inf, None, None, 0, 0.0
         while True:
-            seconds, used, descents = api.api_time_resort(sort, BOX_FACTOR, x_before, x_after,
+            seconds, used, descents = api.api_time_resort(sort, BOX_SIDE, x_before, x_after,
                                                           H_FACTOR)
             best = min(best, seconds)
             t_sum += seconds
@@ -338,14 +340,16 @@ def phases_part(cfg) -> list:
     codes, radix sort, reorder, candidate lists (global search), local search."""
     rows = []
     for n in cfg["phases_n"]:
-        spec = {"kind": "phases", "geometry": "lattice", "n": n, "repeats": cfg["phases_repeats"],
-                "budget": 0.0, "max_repeats": 1}
-        r = run_worker(spec, 1)
-        if "phases_s" in r:
-            total = r["full_s"]
-            log(f"  N={r['n']:8d}: " + ", ".join(f"{k} {v:.4f} s ({100 * v / total:.0f} %)"
-                                                  for k, v in r["phases_s"].items()))
-        rows.append(r)
+        for box_factor in (BOX_FACTOR, THESIS_BOX_FACTOR):
+            spec = {"kind": "phases", "geometry": "lattice", "n": n, "repeats": cfg["phases_repeats"],
+                    "budget": 0.0, "max_repeats": 1, "box_factor": box_factor}
+            r = run_worker(spec, 1)
+            if "phases_s" in r:
+                total = r["full_s"]
+                box = BOX_SIDE if box_factor == 0 else box_factor
+                log(f"  N={r['n']:8d}, box {box:.1f} h: " + ", ".join(
+                    f"{k} {v:.4f} s ({100 * v / total:.0f} %)" for k, v in r["phases_s"].items()))
+            rows.append(r)
     return rows
 
 
@@ -882,13 +886,16 @@ def main(argv=None) -> int:
     data = {"quick": quick, "started": time.strftime("%Y-%m-%d %H:%M:%S"),
             "machine": machine_info(), "config": cfg,
             "parameters": {"h_over_spacing": H_FACTOR, "jitter_over_spacing": JITTER,
-                           "box_factor": BOX_FACTOR, "skin_factor": SKIN_FACTOR,
+                           "box_factor": BOX_FACTOR, "box_side_over_h": BOX_SIDE,
+                           "thesis_box_factor": THESIS_BOX_FACTOR, "skin_factor": SKIN_FACTOR,
                            "kernel_support": "2h (cubic spline), r < 2 (h_i + h_j)/2",
                            "point_order": "random permutation (lattice part)", "seed": SEED},
             "notes": [
                 "Times are best-of-repeats wall seconds from api_time_search (full search from "
                 "scratch; for the position code: codes + sort + reorder + candidate lists + local "
-                "search; 'local' = the position code's local search alone).",
+                "search; 'local' = the position code's local search alone). The position code's "
+                "timed searches follow two untimed ones, so its kept buffers are warm as in a run; "
+                "the phases part (api_time_phases) starts each repeat from fresh arrays.",
                 "cKDTree: scipy.spatial.cKDTree(points).query_pairs(r=2h, output_type='ndarray'), "
                 "tree build + query, timed in Python; query_pairs is single-threaded.",
                 "Each configuration runs in its own process with OMP_NUM_THREADS set; "

@@ -179,3 +179,14 @@ def test_a_corner_is_a_rectangle_or_box_wall(tmp_path):
 """ + block((0.0, 0.0), (0.002, 0.002)))
     with pytest.raises(CaseError, match="corner_normal belongs to wall blocks"):
         Simulation(case)
+
+
+def test_a_corner_normal_off_a_wall_is_refused(tmp_path):
+    """corner_normal given to particles that are not a wall: the case reader names it (the
+    check's list once cut the name to 12 characters, so it passed unnoticed)."""
+    from pysph_fortran import CaseError, Simulation
+
+    case = tmp_path / "corner_powder.nml"
+    case.write_text(header("corner", 0.01, 0.01) + block((0.0, 0.0), (0.002, 0.002), corner_normal=(1.0, 0.0)))
+    with pytest.raises(CaseError, match="'corner_normal' is not used by particles that are not a wall"):
+        Simulation(case)

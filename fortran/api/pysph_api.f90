@@ -146,7 +146,8 @@ contains
   end subroutine api_check_pairs
 
   !> Time a search method on fixed points (for bench/search.py): best of `repeats` wall seconds
-  !> for a full search and for the local search alone; pairs counted once.
+  !> for a full search and for the local search alone; pairs counted once. The position code
+  !> runs two untimed searches first, so that its kept buffers are warm as in a run.
   subroutine api_time_search(method, sort, box_factor, skin_factor, dim, n, x, h, repeats, full, local, &
       n_pairs, n_candidates, status)
     character(len=*), intent(in) :: method, sort

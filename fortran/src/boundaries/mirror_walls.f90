@@ -191,7 +191,7 @@ contains
     subroutine add_images(map_index)
       integer, intent(in) :: map_index
       integer :: k, j, slot
-      real(dp) :: image(3), dx(3), r, h_ij, w, dwdr
+      real(dp) :: image(3), dx(3), r, r2, h_ij, w, dwdr
       type(image_map_t) :: map
 
       map = map_for(walls, map_index)
@@ -203,11 +203,12 @@ contains
         end if
         image(1:dim) = matmul(map%m(1:dim, 1:dim), x(1:dim, j)) + map%b(1:dim)
         dx(1:dim) = x(1:dim, i) - image(1:dim)
-        r = sqrt(sum(dx(1:dim)**2))
+        r2 = sum(dx(1:dim)**2)
         h_ij = 0.5_dp * (h(i) + h(j))
-        if (r >= kappa * h_ij) cycle
+        if (r2 >= (kappa * h_ij)**2) cycle
         count = count + 1
         if (present(wall_pairs)) then
+          r = sqrt(r2)
           slot = first + count - 1
           call kernel_w_dwdr(kernel_id, dim, r, h_ij, w, dwdr)
           wall_pairs%neighbour(slot) = j

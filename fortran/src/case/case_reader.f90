@@ -833,7 +833,7 @@ contains
           return
         end if
         call check_parameters_for(context, 'a wall with wall_facing', [character(len=12) ::], &
-          [character(len=12) :: 'wall_normal', 'corner_normal'], error)
+          [character(len=13) :: 'wall_normal', 'corner_normal'], error)
         if (allocated(error)) return
         ! a lattice cut at a circle has steps, and radial normals on steps let particles squeeze
         ! through (measured: a frictionless 3D column leaked a layer through its cylinder wall)
@@ -889,7 +889,7 @@ contains
       end if
     else
       call check_parameters_for(context, 'particles that are not a wall', [character(len=12) ::], &
-        [character(len=12) :: 'wall_normal', 'friction', 'open_time', 'reverse_time', 'start_time', &
+        [character(len=13) :: 'wall_normal', 'friction', 'open_time', 'reverse_time', 'start_time', &
         'stop_time', 'wall_facing', 'corner_normal'], error)
       if (allocated(error)) return
     end if

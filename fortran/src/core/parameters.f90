@@ -118,8 +118,9 @@ contains
       entry('sph', 'search', kind_string, '-', 'direct', &
             'neighbour search: all pairs, cell-linked list, or the position code of the thesis', &
             choices='direct|cell_list|position_code'), &
-      entry('sph', 'search_box', kind_real, 'h', '1.5', &
-            'position code: box side in units of the largest h (thesis: 1.5)', gt=0.0_dp, le=100.0_dp), &
+      entry('sph', 'search_box', kind_real, 'h', '0', &
+            'position code: box side in units of the largest h; 0 = the territory radius (kernel support + ' // &
+            'search_skin), one box either way of a box (thesis: 1.5)', ge=0.0_dp, le=100.0_dp), &
       entry('sph', 'search_skin', kind_real, 'h', '0.3', &
             'position code: expansion h_t of the territory in units of the largest h', gt=0.0_dp, le=10.0_dp), &
       entry('sph', 'search_sort', kind_string, '-', 'auto', &

@@ -103,7 +103,7 @@ contains
           part_j = a(:, j)
         end if
         if (use_artificial) then
-          f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
+          f_n = stress_factor(pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)), sph%artificial_stress_exponent)
           if (p%axisymmetric) then
             part_i = part_i + f_n * p%artificial(:, i) * p%x(1, j)
             part_j = part_j + f_n * p%artificial(:, j) * p%x(1, i)
@@ -163,7 +163,7 @@ contains
           end if
           if (use_artificial) then
             r_j = mirror_tensor(wall, p%artificial(:, j))
-            f_n = (wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
+            f_n = stress_factor(wall_pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)), sph%artificial_stress_exponent)
             if (p%axisymmetric) then
               bracket = bracket + f_n * (p%artificial(:, i) * image(1) + r_j * p%x(1, i))
             else
@@ -235,7 +235,7 @@ contains
       j = pairs%neighbour(k)
       bracket = a(:, i) + a(:, j)
       if (use_artificial) then
-        f_n = (pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)))**sph%artificial_stress_exponent
+        f_n = stress_factor(pairs%w(k) * 2.0_dp / (w_ref(i) + w_ref(j)), sph%artificial_stress_exponent)
         bracket = bracket + f_n * (p%artificial(:, i) + p%artificial(:, j))
       end if
       x_ij(1:dim) = p%x(1:dim, i) - p%x(1:dim, j)
@@ -256,6 +256,19 @@ contains
       de = de - 0.5_dp * p%mass(j) * (v_ij(1) * force(1) + v_ij(2) * force(2) + v_ij(3) * force(3))
     end do
   end subroutine add_plain_pairs
+
+  !> Monaghan's artificial-stress factor f_ij^n = (W_ij / W(dx))^n (Monaghan 2000; Gray et al.
+  !> 2001). A whole exponent (the usual n = 4) is taken by multiplication: a real power is a
+  !> library call per pair.
+  pure real(dp) function stress_factor(ratio, exponent) result(f)
+    real(dp), intent(in) :: ratio, exponent
+
+    if (exponent == aint(exponent) .and. abs(exponent) < 64.0_dp) then
+      f = ratio**nint(exponent)
+    else
+      f = ratio**exponent
+    end if
+  end function stress_factor
 
   !> What a wall pair's force contributes. A frictionless wall keeps the whole pair force of the
   !> shear-free bracket: its tangential part is no traction but the along-wall gradient of the

@@ -8,11 +8,11 @@ module neighbour_search
   use kernel, only: kernel_support
   use direct_search, only: find_pairs_direct, fill_kernel_values
   use cell_list, only: find_pairs_cell_list
-  use position_code, only: code_grid_t, thread_buffer_t, compute_codes, sort_codes, build_candidates, &
+  use position_code, only: code_grid_t, thread_buffer_t, local_scratch_t, compute_codes, sort_codes, build_candidates, &
     candidates_to_pairs, sort_insertion, sort_radix
   implicit none
   private
-  public :: search_state_t, search_settings_t, search_prepare, search_pairs, compare_with_direct, sorted
+  public :: search_state_t, search_settings_t, search_prepare, search_pairs, compare_with_direct, sorted, box_side
   public :: search_direct, search_cell_list, search_position_code
 
   integer, parameter :: search_direct = 1, search_cell_list = 2, search_position_code = 3
@@ -20,7 +20,7 @@ module neighbour_search
   type :: search_settings_t
     integer :: method = search_direct
     integer :: kernel = 1
-    real(dp) :: box_factor = 1.5_dp    !< position-code box side / h_max (thesis: 1.5 h)
+    real(dp) :: box_factor = 0.0_dp    !< position-code box side / h_max; 0: territory radius (thesis: 1.5 h)
     real(dp) :: skin_factor = 0.3_dp   !< expansion h_t of the territory / h_max
     integer :: sort = 1                !< position_code sort_auto / sort_insertion / sort_radix
   end type search_settings_t
@@ -31,7 +31,7 @@ module neighbour_search
     integer(i8), allocatable :: codes(:)
     real(dp), allocatable :: x_at_search(:, :), h_at_search(:)
     integer, allocatable :: candidate_start(:), candidates(:)
-    integer, allocatable :: kept(:)      !< scratch of the local search (candidates_to_pairs)
+    type(local_scratch_t) :: scratch     !< of the local search (candidates_to_pairs)
     type(thread_buffer_t), allocatable :: buffers(:)   !< scratch of the global search
     real(dp) :: skin = 0.0_dp
     integer :: steps_since = 0
@@ -81,10 +81,8 @@ contains
       if (size(order) /= n) deallocate (order)
     end if
     if (.not. allocated(order)) allocate (order(n))
-    ! Boxes no smaller than 1/30 of the territory radius, so that a territory spans at most
-    ! 61 x 61 rows of boxes (each thread keeps a cursor for every row offset).
-    call compute_codes(x, max(settings%box_factor, (kernel_support(settings%kernel) + settings%skin_factor) &
-      / 30.0_dp) * h_max, state%grid, state%codes)
+    call compute_codes(x, box_side(settings%box_factor, kernel_support(settings%kernel), settings%skin_factor, &
+      h_max), state%grid, state%codes)
     call sort_codes(state%codes, order, settings%sort, state%sorted_before .and. state%valid, x, used)
     if (used == sort_insertion) state%insertion_sorts = state%insertion_sorts + 1
     if (used == sort_radix) state%radix_sorts = state%radix_sorts + 1
@@ -124,7 +122,7 @@ contains
       if (present(kernel_values)) then
         if (.not. kernel_values) with_kernel = 0
       end if
-      call candidates_to_pairs(x, h, kappa, state%candidate_start, state%candidates, pairs, with_kernel, state%kept)
+      call candidates_to_pairs(x, h, kappa, state%candidate_start, state%candidates, pairs, with_kernel, state%scratch)
       return                 ! kernel values are computed with the pairs
     case default
       call find_pairs_direct(x, h, settings%kernel, pairs, kernel_values)
@@ -135,6 +133,23 @@ contains
     end if
     call fill_kernel_values(x, h, settings%kernel, pairs)
   end subroutine search_pairs
+
+  !> Side of the position code's boxes: box_factor h_max, or with box_factor = 0 the territory
+  !> radius (kappa + skin) h_max. Each pair is found once, from the particle earlier in code
+  !> order, in the rows of boxes after its own; with boxes as wide as the territory, that is 5
+  !> rows of 3 boxes in 3D, and measured on lattices, Taylor bars and a 2D jittered lattice
+  !> (bench/search.py) it is 10-20 % faster than the thesis's 1.5 h. Boxes are no smaller than
+  !> 1/30 of the territory radius, so that a territory spans at most 61 x 61 rows of boxes
+  !> (each thread keeps a cursor for every row offset).
+  pure real(dp) function box_side(box_factor, kappa, skin_factor, h_max) result(side)
+    real(dp), intent(in) :: box_factor, kappa, skin_factor, h_max
+
+    if (box_factor > 0.0_dp) then
+      side = max(box_factor, (kappa + skin_factor) / 30.0_dp) * h_max
+    else
+      side = (kappa + skin_factor) * h_max
+    end if
+  end function box_side
 
   !> Largest |x - x_at_search| + kappa max(h - h_at_search, 0)/2: a pair can only be missed once
   !> two particles together have closed the skin.

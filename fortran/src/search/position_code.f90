@@ -8,8 +8,9 @@
 !> territory (the support plus a skin h_t) form, for each (by, bz), one contiguous run of codes,
 !> found by searching the sorted codes (the thesis bisects; build_candidates gallops from the
 !> previous box's run); the particles in these runs within the territory are its candidates.
-!> Local search (every step): candidates within the actual support kappa h_ij, with
-!> h_ij = (h_i + h_j)/2, are the pairs.
+!> Each pair is a candidate once, of the particle earlier in code order: only the rows of boxes
+!> after a box are searched. Local search (every step): candidates within the actual support
+!> kappa h_ij, with h_ij = (h_i + h_j)/2, are the pairs, then written into both particles' rows.
 module position_code
   use kinds, only: dp, i8
   use parallel_config, only: parallel_light, parallel_pairs
@@ -18,7 +19,7 @@ module position_code
   use kernel, only: pair_kernel_row
   implicit none
   private
-  public :: code_grid_t, thread_buffer_t, compute_codes, sort_codes, build_candidates, candidates_to_pairs
+  public :: code_grid_t, thread_buffer_t, local_scratch_t, compute_codes, sort_codes, build_candidates, candidates_to_pairs
   public :: sort_auto, sort_insertion, sort_radix
 
   integer, parameter :: sort_auto = 1, sort_insertion = 2, sort_radix = 3
@@ -40,6 +41,15 @@ module position_code
     integer, allocatable :: values(:)
   end type thread_buffer_t
 
+  !> Scratch of the local search (candidates_to_pairs), kept by the caller from step to step:
+  !> fresh arrays every step would be paid for in page faults.
+  type :: local_scratch_t
+    integer, allocatable :: kept(:)          !< each row's survivors, laid out like the candidates
+    real(dp), allocatable :: distance2(:)    !< their squared distances (with the kernel only)
+    integer, allocatable :: sources(:)       !< pair-list place of a lower entry's upper entry
+    integer, allocatable :: upper(:), lower(:), spilled(:), row_max(:)   !< per row
+  end type local_scratch_t
+
   !> One thread's working space in build_candidates: a cursor into the sorted codes for each
   !> row offset (dy, dz), and the pool of one box: the particles of every row run the box's
   !> territory meets, positions copied side by side so that the distance tests vectorise.
@@ -47,7 +57,6 @@ module position_code
     integer(i8) :: reach(3) = 0              !< boxes reached along each axis
     integer, allocatable :: first(:), last(:)   !< cursors of each offset (dy, dz)
     integer :: n = 0                         !< particles in the pool
-    integer :: own = 0                       !< pool place of the box's first particle
     integer, allocatable :: index(:), inside(:), inside_b(:), second(:)
     real(dp), allocatable :: x(:), y(:), z(:), half_support(:)
   end type box_pool_t
@@ -124,7 +133,7 @@ contains
       call insertion_sort(codes, order)
       used = sort_insertion
     case (sort_radix)
-      call radix_sort(codes, order)
+      call radix_sort_boxes(codes, order)
       used = sort_radix
     case default
       ! Insertion sort moves each out-of-place key past up to N^((d-1)/d) others (a box change
@@ -142,10 +151,35 @@ contains
           if (completed) used = sort_insertion
         end if
       end if
-      if (used == sort_radix) call radix_sort(codes, order)
+      if (used == sort_radix) call radix_sort_boxes(codes, order)
     end select
     call order_boxes_by_x(codes, order, x)
   end subroutine sort_codes
+
+  !> Radix sort of the codes by a dense box number, bx + nx (by + ny bz) with nx, ny the boxes
+  !> in use along x and y: it orders the boxes as the codes do, in about 18 bits instead of
+  !> the codes' 48 or more (two radix passes instead of five); order follows the moves.
+  subroutine radix_sort_boxes(codes, order)
+    integer(i8), intent(inout) :: codes(:)
+    integer, intent(inout) :: order(:)
+    integer(i8), allocatable :: dense(:)
+    integer, allocatable :: moves(:)
+    integer(i8) :: nx, ny
+    integer :: k
+
+    if (size(codes) < 2) return
+    nx = maxval(iand(codes, axis_span - 1_i8)) + 1_i8
+    ny = maxval(iand(shiftr(codes, axis_bits), axis_span - 1_i8)) + 1_i8
+    allocate (dense(size(codes)))
+    do k = 1, size(codes)
+      dense(k) = iand(codes(k), axis_span - 1_i8) + nx * (iand(shiftr(codes(k), axis_bits), axis_span - 1_i8) &
+        + ny * shiftr(codes(k), 2 * axis_bits))
+    end do
+    moves = [(k, k = 1, size(codes))]
+    call radix_sort(dense, moves)
+    codes = codes(moves)
+    order = order(moves)
+  end subroutine radix_sort_boxes
 
   !> Each run of equal codes (one box) put in ascending x by straight insertion: a box holds a
   !> handful of particles, and after a re-sort they are still nearly in x order. Stable, so
@@ -181,16 +215,17 @@ contains
     end do
   end subroutine order_boxes_by_x
 
-  !> Candidates of every particle: the particles within kappa h_ij + skin, found in the code
-  !> runs of the boxes that the territory meets. x and codes are in the order sort_codes left
-  !> them, so the particles of one box are consecutive and each row of boxes is sorted by x.
-  !> Work goes box by box: the runs are found once per box, cut to the chord of the box's
-  !> territory and copied into a pool that every particle of the box is tested against
-  !> (fill_pool, keep_from_pool): one long vectorised loop a particle instead of a short loop
-  !> per row, at the price of testing the particles the box's territory holds beyond the
-  !> particle's own: about 320 tests a particle for 80 kept on a jittered lattice with
-  !> h = 1.2 spacing, against 280 when each particle scanned its own rows, but at 2.5 times
-  !> the speed. Each row offset (dy, dz) keeps a cursor into the box
+  !> Candidates of every particle: the particles later in code order within kappa h_ij + skin,
+  !> found in the code runs of the boxes that the territory meets. x and codes are in the order
+  !> sort_codes left them, so the particles of one box are consecutive and each row of boxes is
+  !> sorted by x. Work goes box by box: the runs are found once per box, cut to the chord of
+  !> the box's territory and copied into a pool that every particle of the box is tested
+  !> against (fill_pool, keep_from_pool): one long vectorised loop a particle instead of a
+  !> short loop per row. The pool holds the box's own particles and the rows after it (dz > 0,
+  !> or dz = 0 and dy > 0, and the own row from the box on), so a particle is tested only
+  !> against the pool places after its own: half the tests and half the list of a search that
+  !> keeps both directions (measured at N = 1e6 on one thread: candidate lists 0.28 s against
+  !> 0.50 s, the same boxes). Each row offset (dy, dz) keeps a cursor into the box
   !> codes: the keys of one offset only grow from box to box in code order, so each search
   !> gallops forward from where the last one ended instead of bisecting the whole array. Each
   !> thread fills the rows of a contiguous range of boxes into its own buffer, so the lists are
@@ -374,11 +409,12 @@ contains
     end do
     radius = kappa * 0.5_dp * (h_box + h_max) + skin + slack
     pool%n = 0
-    pool%own = 0
-    offset = 0
-    do dz = -pool%reach(3), pool%reach(3)
+    ! Half the rows: those whose codes come after the box's (dz > 0, or dz = 0 and dy >= 0),
+    ! the box's own row first. Each pair is found once, from the particle earlier in code order.
+    do dz = 0, pool%reach(3)
       do dy = -pool%reach(2), pool%reach(2)
-        offset = offset + 1
+        if (dz == 0 .and. dy < 0) cycle
+        offset = int((dz + pool%reach(3)) * (2 * pool%reach(2) + 1) + dy + pool%reach(2)) + 1
         by = box(2) + dy
         bz = box(3) + dz
         if (by < 0 .or. by >= grid%boxes(2) .or. bz < 0 .or. bz >= grid%boxes(3)) cycle
@@ -418,8 +454,10 @@ contains
             last = last - 1
           end do
         end if
+        ! In the own row only the box itself and the boxes after it: the pool starts with the
+        ! box's own particles, particle i of the box at pool place i - g_first + 1.
+        if (dy == 0 .and. dz == 0) first = g_first
         m = pool%n
-        if (dy == 0 .and. dz == 0 .and. first <= g_first .and. last >= g_first) pool%own = m + 1 + g_first - first
         if (m + (last - first + 1) > size(pool%index)) call grow_pool(pool, m + (last - first + 1))
         ! One pass per row: the runs are short, so one loop beats five array copies.
         select case (dim)
@@ -487,8 +525,10 @@ contains
   end subroutine grow_kept
 
   !> Candidates of the particles of box group g from its pool, appended to buffer in pool
-  !> order; start(i) = row length. Particles go two at a time: each pool entry is loaded once
-  !> for both, and the two packing chains run side by side.
+  !> order; start(i) = row length. Particle i, at pool place p, is tested against the places
+  !> after p only: the pool holds the box's own particles first and then only particles later in
+  !> code order, so each row keeps the candidates j > i. Particles go two at a time: each pool
+  !> entry is loaded once for both, and the two packing chains run side by side.
   subroutine keep_from_pool(g, group_start, x, h, kappa, skin, pool, start, buffer, used)
     integer, intent(in) :: g, group_start(:)
     real(dp), intent(in) :: x(:, :), h(:), kappa, skin
@@ -496,7 +536,7 @@ contains
     integer, intent(inout) :: start(:)
     integer, allocatable, intent(inout) :: buffer(:)
     integer, intent(inout) :: used
-    integer :: i, dim, own, n, count_a, count_b
+    integer :: i, dim, place, n, count_a, count_b
     real(dp) :: xa(3), xb(3)
 
     dim = size(x, 1)
@@ -507,32 +547,32 @@ contains
       do while (used + 2 * n > size(buffer))
         call grow(buffer)
       end do
-      own = 0
-      if (pool%own > 0) own = pool%own + i - group_start(g)
+      place = i - group_start(g) + 1
       xa(1:dim) = x(1:dim, i)
       if (i + 1 < group_start(g + 1)) then
         xb(1:dim) = x(1:dim, i + 1)
-        call keep_inside_two(n, pool%index, pool%x, pool%y, pool%z, pool%half_support, i, own, &
-          xa, kappa * 0.5_dp * h(i) + skin, xb, kappa * 0.5_dp * h(i + 1) + skin, pool%inside, pool%inside_b, &
-          buffer(used + 1:), pool%second, count_a, count_b)
+        call keep_inside_two(n - place, pool%index(place + 1:n), pool%x(place + 1:n), pool%y(place + 1:n), &
+          pool%z(place + 1:n), pool%half_support(place + 1:n), xa, kappa * 0.5_dp * h(i) + skin, xb, &
+          kappa * 0.5_dp * h(i + 1) + skin, pool%inside, pool%inside_b, buffer(used + 1:), pool%second, &
+          count_a, count_b)
         buffer(used + count_a + 1:used + count_a + count_b) = pool%second(1:count_b)
         start(i) = count_a
         start(i + 1) = count_b
         used = used + count_a + count_b
       else
-        call keep_inside(n, pool%index, pool%x, pool%y, pool%z, pool%half_support, xa, &
-          kappa * 0.5_dp * h(i) + skin, i, own, pool%inside, buffer(used + 1:), count_a)
+        call keep_inside(n - place, pool%index(place + 1:n), pool%x(place + 1:n), pool%y(place + 1:n), &
+          pool%z(place + 1:n), pool%half_support(place + 1:n), xa, kappa * 0.5_dp * h(i) + skin, pool%inside, &
+          buffer(used + 1:), count_a)
         start(i) = count_a
         used = used + count_a
       end if
     end do
   end subroutine keep_from_pool
 
-  !> The pool particles within particle i's territory (reach_ij = own_reach + half_support(j)),
-  !> i itself (pool place own) left out, into kept(1:count). A vectorised pass marks them, a
-  !> second packs them.
-  subroutine keep_inside(n, index, px, py, pz, half_support, xi, own_reach, i, own, inside, kept, count)
-    integer, intent(in) :: n, index(n), i, own
+  !> The pool entries within a particle's territory (reach_ij = own_reach + half_support(j)),
+  !> into kept(1:count). A vectorised pass marks them, a second packs them.
+  subroutine keep_inside(n, index, px, py, pz, half_support, xi, own_reach, inside, kept, count)
+    integer, intent(in) :: n, index(n)
     real(dp), intent(in) :: px(n), py(n), pz(n), half_support(n), xi(3), own_reach
     integer, intent(out) :: inside(n)
     integer, intent(out) :: kept(n)
@@ -545,7 +585,6 @@ contains
       r2 = (xi(1) - px(k))**2 + (xi(2) - py(k))**2 + (xi(3) - pz(k))**2
       inside(k) = merge(1, 0, r2 < reach * reach)
     end do
-    call leave_out(n, index, i, own, inside)
     count = 0
     do k = 1, n
       kept(count + 1) = index(k)
@@ -553,10 +592,11 @@ contains
     end do
   end subroutine keep_inside
 
-  !> keep_inside for particles i (at xa) and i + 1 (at xb, pool place own + 1) together.
-  subroutine keep_inside_two(n, index, px, py, pz, half_support, i, own, xa, reach_a, xb, reach_b, &
+  !> keep_inside for two particles side by side: a (at xa) and b (at xb), where b is entry 1
+  !> of the entries given (so not its own candidate).
+  subroutine keep_inside_two(n, index, px, py, pz, half_support, xa, reach_a, xb, reach_b, &
       inside_a, inside_b, kept_a, kept_b, count_a, count_b)
-    integer, intent(in) :: n, index(n), i, own
+    integer, intent(in) :: n, index(n)
     real(dp), intent(in) :: px(n), py(n), pz(n), half_support(n), xa(3), reach_a, xb(3), reach_b
     integer, intent(out) :: inside_a(n), inside_b(n)
     integer, intent(out) :: kept_a(n), kept_b(n)
@@ -572,8 +612,7 @@ contains
       r2 = (xb(1) - px(k))**2 + (xb(2) - py(k))**2 + (xb(3) - pz(k))**2
       inside_b(k) = merge(1, 0, r2 < reach * reach)
     end do
-    call leave_out(n, index, i, own, inside_a)
-    call leave_out(n, index, i + 1, merge(own + 1, 0, own > 0), inside_b)
+    inside_b(1) = 0
     count_a = 0
     count_b = 0
     do k = 1, n
@@ -584,22 +623,6 @@ contains
       count_b = count_b + inside_b(k)
     end do
   end subroutine keep_inside_two
-
-  !> Particle i is in its own box's run, so in the pool (at place own when own > 0): the test
-  !> keeps it, but it is not its own candidate.
-  pure subroutine leave_out(n, index, i, own, inside)
-    integer, intent(in) :: n, index(n), i, own
-    integer, intent(inout) :: inside(n)
-    logical :: found
-
-    found = .false.
-    if (own >= 1 .and. own <= n) found = index(own) == i
-    if (found) then
-      inside(own) = 0
-    else
-      where (index == i) inside = 0
-    end if
-  end subroutine leave_out
 
   !> First index k >= from with codes(k) >= key (size + 1 if none), given codes(from - 1) < key:
   !> steps of 1, 2, 4, ... from `from`, then bisection of the last step. Cost log2 of the
@@ -661,56 +684,109 @@ contains
     gap = max(band - upper, lower - (band + box), 0.0_dp)
   end function band_gap
 
-  !> Local search: the candidates inside the support kappa h_ij become the pair list.
-  !> A filtering pass writes each row's survivors over the start of the row's slot in `kept`
-  !> (laid out like the candidates, so rows never overlap and threads need no buffers);
-  !> a copy pass then packs the rows into the pair list and evaluates the kernel of each pair
-  !> (kernel_id > 0). `kept` is kept by the caller between steps.
-  subroutine candidates_to_pairs(x, h, kappa, start, candidates, pairs, kernel_id, kept)
+  !> Local search: the candidates inside the support kappa h_ij become the pair list. The
+  !> candidate rows hold each pair once (j > i); the pair list holds it from both sides, row i
+  !> being its neighbours j < i in ascending j, then its neighbours j > i in candidate order.
+  !> A filtering pass writes each row's survivors (and, for the kernel, their squared
+  !> distances) over the start of the row's slot in the scratch, laid out like the candidates,
+  !> so rows never overlap and threads need no buffers; a copy pass puts them in the upper part
+  !> of their rows and evaluates the kernel (kernel_id > 0) once per pair; a mirror pass writes
+  !> each pair into the lower part of the other row, whose kernel values are then gathered
+  !> from the pair's upper entry. Counting and mirroring go by ranges of the receiving rows,
+  !> one range a thread, each scanning in ascending order the rows that can reach it, so the
+  !> list is the same for any thread count.
+  subroutine candidates_to_pairs(x, h, kappa, start, candidates, pairs, kernel_id, scratch)
     real(dp), intent(in) :: x(:, :), h(:), kappa
     integer, intent(in) :: start(:), candidates(:)
     type(pair_list_t), intent(inout) :: pairs
     integer, intent(in) :: kernel_id   !< kernel for W_ij and its gradient; 0: the pairs alone
-    integer, allocatable, intent(inout) :: kept(:)
-    integer :: n, i, j, k, count, dim, first, longest
-    integer, allocatable :: counts(:), inside(:)
-    real(dp) :: reach, r2, half_kappa, xi(3)
+    type(local_scratch_t), intent(inout) :: scratch
+    integer :: n, i, dim, longest, n_candidates
+    logical :: uniform_h, with_kernel
 
     n = size(x, 2)
     dim = size(x, 1)
-    allocate (counts(n))
-    if (allocated(kept)) then
-      if (size(kept) < start(n + 1) - 1) deallocate (kept)
-    end if
-    if (.not. allocated(kept)) allocate (kept(max(start(n + 1) - 1 + (start(n + 1) - 1) / 8, 1)))
-    half_kappa = 0.5_dp * kappa
-    xi = 0.0_dp
-    ! Two passes a row: the distance tests, vectorised (gathers), mark the candidates inside;
-    ! the marked ones are then packed, with no branch on the test.
+    n_candidates = start(n + 1) - 1
+    with_kernel = kernel_id > 0
+    call prepare_scratch(scratch, n, n_candidates, with_kernel)
+    uniform_h = .true.
+    if (n > 0) uniform_h = minval(h) == maxval(h)
     longest = 0
     do i = 1, n
       longest = max(longest, start(i + 1) - start(i))
     end do
-    !$omp parallel default(none) shared(x, h, half_kappa, start, candidates, counts, n, dim, kept, longest) &
-    !$omp private(i, j, k, count, reach, r2, xi, inside, first) if(n >= parallel_pairs)
-    allocate (inside(longest))
-    !$omp do schedule(static)
-    do i = 1, n
+    call filter_rows(x, h, 0.5_dp * kappa, start, candidates, longest, uniform_h, with_kernel, scratch%kept, &
+      scratch%distance2, scratch%upper, scratch%lower, scratch%spilled, scratch%row_max)
+    call set_rows(pairs, scratch%upper + scratch%spilled + scratch%lower, dim)
+    if (with_kernel) then
+      if (size(scratch%sources) < pairs%n_entries) then
+        deallocate (scratch%sources)
+        allocate (scratch%sources(pairs%n_entries + pairs%n_entries / 8))
+      end if
+    end if
+    call fill_rows(h, dim, start, kernel_id, uniform_h, with_kernel, scratch%kept, scratch%distance2, scratch%upper, &
+      scratch%lower, scratch%spilled, scratch%row_max, scratch%sources, pairs)
+  end subroutine candidates_to_pairs
+
+  !> The filtering pass of candidates_to_pairs: each row's candidates inside the support, packed
+  !> into kept (with squared distances when with_kernel) in the row's own slot; upper(i) = how
+  !> many, row_max(i) = the largest, lower(j) + spilled(j) = how many rows before j hold j
+  !> (spilled: rows of earlier threads). Two passes a row: the distance tests, vectorised
+  !> (gathers), mark the candidates inside; the marked ones are then packed, with no branch on
+  !> the test.
+  subroutine filter_rows(x, h, half_kappa, start, candidates, longest, uniform_h, with_kernel, kept, distance2, upper, &
+      lower, spilled, row_max)
+    real(dp), intent(in) :: x(:, :), h(:), half_kappa
+    integer, intent(in) :: start(:), candidates(:), longest
+    logical, intent(in) :: uniform_h, with_kernel
+    integer, intent(inout) :: kept(:)
+    real(dp), intent(inout) :: distance2(:)
+    integer, intent(out) :: upper(:), lower(:), spilled(:), row_max(:)
+    integer :: n, dim, i, j, k, count, first, farthest, row_first, row_last, scan_first
+    integer, allocatable :: inside(:)
+    real(dp), allocatable :: row_r2(:)
+    real(dp) :: reach, r2, xi(3)
+
+    n = size(x, 2)
+    dim = size(x, 1)
+    xi = 0.0_dp
+    !$omp parallel default(none) shared(x, h, half_kappa, start, candidates, upper, lower, spilled, row_max, n, dim, &
+    !$omp kept, distance2, longest, uniform_h, with_kernel) private(i, j, k, count, reach, r2, xi, inside, row_r2, &
+    !$omp first, farthest, row_first, row_last, scan_first) if(n >= parallel_pairs)
+    allocate (inside(longest), row_r2(longest))
+    ! Each thread filters the rows it also receives mirrored pairs for, and counts the pairs
+    ! its rows send to later rows of its own range on the way (they are in cache).
+    call thread_rows(n, row_first, row_last)
+    lower(row_first:row_last) = 0
+    do i = row_first, row_last
       first = start(i)
       xi(1:dim) = x(1:dim, i)
       select case (dim)
       case (3)
-        do k = 1, start(i + 1) - first
-          j = candidates(first + k - 1)
-          reach = half_kappa * (h(i) + h(j))
-          r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2 + (xi(3) - x(3, j))**2
-          inside(k) = merge(1, 0, r2 < reach * reach)
-        end do
+        if (uniform_h) then
+          ! The same support for every pair, as h(j) = h(i): one gather fewer a candidate.
+          reach = half_kappa * (h(i) + h(i))
+          do k = 1, start(i + 1) - first
+            j = candidates(first + k - 1)
+            r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2 + (xi(3) - x(3, j))**2
+            row_r2(k) = r2
+            inside(k) = merge(1, 0, r2 < reach * reach)
+          end do
+        else
+          do k = 1, start(i + 1) - first
+            j = candidates(first + k - 1)
+            reach = half_kappa * (h(i) + h(j))
+            r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2 + (xi(3) - x(3, j))**2
+            row_r2(k) = r2
+            inside(k) = merge(1, 0, r2 < reach * reach)
+          end do
+        end if
       case (2)
         do k = 1, start(i + 1) - first
           j = candidates(first + k - 1)
           reach = half_kappa * (h(i) + h(j))
           r2 = (xi(1) - x(1, j))**2 + (xi(2) - x(2, j))**2
+          row_r2(k) = r2
           inside(k) = merge(1, 0, r2 < reach * reach)
         end do
       case default
@@ -718,38 +794,179 @@ contains
           j = candidates(first + k - 1)
           reach = half_kappa * (h(i) + h(j))
           r2 = (xi(1) - x(1, j))**2
+          row_r2(k) = r2
           inside(k) = merge(1, 0, r2 < reach * reach)
         end do
       end select
       count = first
-      do k = 1, start(i + 1) - first
-        kept(count) = candidates(first + k - 1)
-        count = count + inside(k)
-      end do
-      counts(i) = count - first
-    end do
-    !$omp end do
-    deallocate (inside)
-    !$omp end parallel
-
-    call set_rows(pairs, counts, dim)
-
-    !$omp parallel do default(none) shared(x, h, start, pairs, n, dim, kernel_id, kept, counts) &
-    !$omp private(i, j, k, first) schedule(static) if(n >= parallel_pairs)
-    do i = 1, n
-      first = pairs%start(i)
-      pairs%neighbour(first:first + counts(i) - 1) = kept(start(i):start(i) + counts(i) - 1)
-      if (kernel_id > 0) then
-        do k = first, first + counts(i) - 1
-          j = pairs%neighbour(k)
-          pairs%w(k) = sum((x(1:dim, i) - x(1:dim, j))**2)
-          pairs%gradient_factor(k) = 0.5_dp * (h(i) + h(j))
+      farthest = 0
+      if (with_kernel) then
+        do k = 1, start(i + 1) - first
+          j = candidates(first + k - 1)
+          kept(count) = j
+          distance2(count) = row_r2(k)
+          count = count + inside(k)
+          farthest = max(farthest, inside(k) * j)
         end do
-        call pair_kernel_row(kernel_id, dim, pairs%w(first:first + counts(i) - 1), &
-          pairs%gradient_factor(first:first + counts(i) - 1))
+      else
+        do k = 1, start(i + 1) - first
+          j = candidates(first + k - 1)
+          kept(count) = j
+          count = count + inside(k)
+          farthest = max(farthest, inside(k) * j)
+        end do
+      end if
+      upper(i) = count - first
+      row_max(i) = farthest
+      do k = first, count - 1
+        j = kept(k)
+        if (j <= row_last) lower(j) = lower(j) + 1
+      end do
+    end do
+    deallocate (inside, row_r2)
+    !$omp barrier
+    ! The pairs that earlier threads' rows send into this range: they go first in their rows.
+    scan_first = first_sender(row_max, row_first)
+    spilled(row_first:row_last) = 0
+    do i = scan_first, row_first - 1
+      do k = start(i), start(i) + upper(i) - 1
+        j = kept(k)
+        if (j >= row_first .and. j <= row_last) spilled(j) = spilled(j) + 1
+      end do
+    end do
+    !$omp end parallel
+  end subroutine filter_rows
+
+  !> The copy and mirror passes of candidates_to_pairs (see there), into the pair list whose
+  !> rows set_rows has laid out.
+  subroutine fill_rows(h, dim, start, kernel_id, uniform_h, with_kernel, kept, distance2, upper, lower, spilled, &
+      row_max, sources, pairs)
+    real(dp), intent(in) :: h(:)
+    integer, intent(in) :: dim, start(:), kernel_id, kept(:), upper(:), row_max(:)
+    logical, intent(in) :: uniform_h, with_kernel
+    real(dp), intent(in) :: distance2(:)
+    integer, intent(inout) :: lower(:), spilled(:), sources(:)
+    type(pair_list_t), intent(inout) :: pairs
+    integer :: n, i, j, k, first, row_first, row_last, scan_first, source, target
+
+    n = size(h)
+    ! Row i's upper part (with its kernel values), mirrored at once into the lower parts of
+    ! this thread's rows (lower and spilled become the rows' cursors); after a barrier, the
+    ! pairs of earlier threads' rows that fall in this range. Row j's lower part thus holds i
+    ! in ascending order whatever the thread count.
+    !$omp parallel default(none) shared(h, start, pairs, n, dim, kernel_id, kept, distance2, upper, lower, spilled, &
+    !$omp row_max, sources, with_kernel, uniform_h) private(i, j, k, first, row_first, row_last, scan_first, source, &
+    !$omp target) if(n >= parallel_pairs)
+    call thread_rows(n, row_first, row_last)
+    do i = row_first, row_last
+      lower(i) = pairs%start(i) + spilled(i)
+      spilled(i) = pairs%start(i)
+    end do
+    do i = row_first, row_last
+      first = pairs%start(i + 1) - upper(i)
+      pairs%neighbour(first:first + upper(i) - 1) = kept(start(i):start(i) + upper(i) - 1)
+      if (with_kernel) then
+        pairs%w(first:first + upper(i) - 1) = distance2(start(i):start(i) + upper(i) - 1)
+        if (uniform_h) then
+          pairs%gradient_factor(first:first + upper(i) - 1) = h(i)
+        else
+          do k = first, first + upper(i) - 1
+            pairs%gradient_factor(k) = 0.5_dp * (h(i) + h(pairs%neighbour(k)))
+          end do
+        end if
+        call pair_kernel_row(kernel_id, dim, pairs%w(first:first + upper(i) - 1), &
+          pairs%gradient_factor(first:first + upper(i) - 1))
+      end if
+      do source = first, first + upper(i) - 1
+        j = pairs%neighbour(source)
+        if (j > row_last) cycle
+        target = lower(j)
+        lower(j) = target + 1
+        pairs%neighbour(target) = i
+        if (with_kernel) sources(target) = source
+      end do
+    end do
+    !$omp barrier
+    scan_first = first_sender(row_max, row_first)
+    do i = scan_first, row_first - 1
+      do source = pairs%start(i + 1) - upper(i), pairs%start(i + 1) - 1
+        j = pairs%neighbour(source)
+        if (j < row_first .or. j > row_last) cycle
+        target = spilled(j)
+        spilled(j) = target + 1
+        pairs%neighbour(target) = i
+        if (with_kernel) sources(target) = source
+      end do
+    end do
+    if (with_kernel) then
+      ! The lower parts' kernel values, gathered row by row from their pairs' upper entries:
+      ! scattered stores of three arrays in the mirror cost more than these loads.
+      !$omp barrier
+      do j = row_first, row_last
+        do target = pairs%start(j), pairs%start(j + 1) - upper(j) - 1
+          pairs%w(target) = pairs%w(sources(target))
+          pairs%gradient_factor(target) = pairs%gradient_factor(sources(target))
+        end do
+      end do
+    end if
+    !$omp end parallel
+  end subroutine fill_rows
+
+  !> Room in the scratch for n particles and n_candidates candidates (squared distances only
+  !> with the kernel); kept from step to step, grown by 1/8 more than needed.
+  subroutine prepare_scratch(scratch, n, n_candidates, with_kernel)
+    type(local_scratch_t), intent(inout) :: scratch
+    integer, intent(in) :: n, n_candidates
+    logical, intent(in) :: with_kernel
+    integer :: capacity
+
+    capacity = max(n_candidates + n_candidates / 8, 1)
+    if (allocated(scratch%upper)) then
+      if (size(scratch%upper) /= n) deallocate (scratch%upper, scratch%lower, scratch%spilled, scratch%row_max)
+    end if
+    if (.not. allocated(scratch%upper)) allocate (scratch%upper(n), scratch%lower(n), scratch%spilled(n), &
+      scratch%row_max(n))
+    if (allocated(scratch%kept)) then
+      if (size(scratch%kept) < n_candidates) deallocate (scratch%kept)
+    end if
+    if (.not. allocated(scratch%kept)) allocate (scratch%kept(capacity))
+    if (allocated(scratch%distance2)) then
+      if (with_kernel .and. size(scratch%distance2) < n_candidates) deallocate (scratch%distance2)
+    end if
+    if (.not. allocated(scratch%distance2)) allocate (scratch%distance2(merge(capacity, 1, with_kernel)))
+    if (.not. allocated(scratch%sources)) allocate (scratch%sources(1))
+  end subroutine prepare_scratch
+
+  !> The rows this thread filters and receives mirrored pairs for: its static share
+  !> row_first..row_last of 1..n.
+  subroutine thread_rows(n, row_first, row_last)
+    !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads
+    integer, intent(in) :: n
+    integer, intent(out) :: row_first, row_last
+    integer :: thread, threads
+
+    thread = 0
+    threads = 1
+    !$ thread = omp_get_thread_num()
+    !$ threads = omp_get_num_threads()
+    row_first = 1 + int((int(n, i8) * thread) / threads)
+    row_last = int((int(n, i8) * (thread + 1)) / threads)
+  end subroutine thread_rows
+
+  !> The first row that sends a pair into rows row_first onward: the first whose largest
+  !> neighbour reaches row_first (row_max(i) = largest j > i kept in row i, 0 if none);
+  !> row_first if no earlier row does.
+  pure integer function first_sender(row_max, row_first) result(first)
+    integer, intent(in) :: row_max(:), row_first
+    integer :: i
+
+    first = row_first
+    do i = 1, row_first - 1
+      if (row_max(i) >= row_first) then
+        first = i
+        exit
       end if
     end do
-    !$omp end parallel do
-  end subroutine candidates_to_pairs
+  end function first_sender
 
 end module position_code

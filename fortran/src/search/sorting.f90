@@ -47,6 +47,8 @@ contains
     end do
   end subroutine insertion_sort
 
+  !> LSD radix sort, 11 bits a pass up to the highest bit set; a pass whose digit is the same
+  !> for every key is skipped, and the passes go back and forth between two buffers.
   subroutine radix_sort(keys, order)
     integer(i8), intent(inout) :: keys(:)
     integer, intent(inout) :: order(:)
@@ -54,36 +56,62 @@ contains
     integer(i8), allocatable :: keys_tmp(:)
     integer, allocatable :: order_tmp(:), counts(:)
     integer(i8) :: largest
-    integer :: shift, k, bucket, n, total, c
+    integer :: shift, n
+    logical :: in_tmp
 
     n = size(keys)
     if (n < 2) return
     largest = maxval(keys)
     allocate (keys_tmp(n), order_tmp(n), counts(0:buckets - 1))
+    in_tmp = .false.
     shift = 0
     do while (shift < 63 .and. shiftr(largest, shift) > 0_i8)
-      counts = 0
-      do k = 1, n
-        bucket = int(iand(shiftr(keys(k), shift), int(buckets - 1, i8)))
-        counts(bucket) = counts(bucket) + 1
-      end do
-      total = 0
-      do bucket = 0, buckets - 1
-        c = counts(bucket)
-        counts(bucket) = total
-        total = total + c
-      end do
-      do k = 1, n
-        bucket = int(iand(shiftr(keys(k), shift), int(buckets - 1, i8)))
-        counts(bucket) = counts(bucket) + 1
-        keys_tmp(counts(bucket)) = keys(k)
-        order_tmp(counts(bucket)) = order(k)
-      end do
-      keys = keys_tmp
-      order = order_tmp
+      if (in_tmp) then
+        call radix_pass(keys_tmp, order_tmp, keys, order, shift, counts, in_tmp)
+      else
+        call radix_pass(keys, order, keys_tmp, order_tmp, shift, counts, in_tmp)
+      end if
       shift = shift + bits
     end do
+    if (in_tmp) then
+      keys = keys_tmp
+      order = order_tmp
+    end if
   end subroutine radix_sort
 
+  !> One counting pass on the digit at `shift`, from (keys, order) into (keys_out, order_out);
+  !> `moved` flips when the pass ran (a digit shared by all keys leaves them where they are).
+  subroutine radix_pass(keys, order, keys_out, order_out, shift, counts, moved)
+    integer(i8), intent(in) :: keys(:)
+    integer, intent(in) :: order(:), shift
+    integer(i8), intent(out) :: keys_out(:)
+    integer, intent(out) :: order_out(:)
+    integer, intent(inout) :: counts(0:)
+    logical, intent(inout) :: moved
+    integer :: k, bucket, total, c, n
+    integer(i8) :: mask
+
+    n = size(keys)
+    mask = int(size(counts) - 1, i8)
+    counts = 0
+    do k = 1, n
+      bucket = int(iand(shiftr(keys(k), shift), mask))
+      counts(bucket) = counts(bucket) + 1
+    end do
+    if (maxval(counts) == n) return
+    total = 0
+    do bucket = 0, size(counts) - 1
+      c = counts(bucket)
+      counts(bucket) = total
+      total = total + c
+    end do
+    do k = 1, n
+      bucket = int(iand(shiftr(keys(k), shift), mask))
+      counts(bucket) = counts(bucket) + 1
+      keys_out(counts(bucket)) = keys(k)
+      order_out(counts(bucket)) = order(k)
+    end do
+    moved = .not. moved
+  end subroutine radix_pass
 
 end module sorting
