@@ -24,6 +24,7 @@ module forces
   implicit none
   private
   public :: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
+  public :: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general
 
 contains
 
@@ -502,6 +503,7 @@ contains
     integer :: i, j, k, dim, nb
     real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), gw(3), weight, inverse(3, 3), n(3)
     real(dp) :: fit(9, 9), basis(9), divergence, moment_r
+    real(dp), allocatable :: volume(:)
     logical :: invertible, quadratic_i, plain
 
     dim = p%dim
@@ -510,7 +512,14 @@ contains
     plain = .not. (p%axisymmetric .or. p%has_walls .or. correction /= correction_none)
     dv = 0.0_dp
     dx = 0.0_dp
-    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, correction, nb, continuity, plain) &
+    ! m_j / rho_j once a particle, not once a pair: a division is the costliest step of the sum
+    allocate (volume(p%n))
+    !$omp parallel do default(none) shared(p, volume) private(i) schedule(static) if(p%n >= parallel_light)
+    do i = 1, p%n
+      volume(i) = p%mass(i) / p%rho(i)
+    end do
+    !$omp end parallel do
+    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, correction, nb, continuity, plain, volume) &
     !$omp private(i, j, k, grad, moment, dv, dx, gw, weight, inverse, invertible, n, fit, basis, quadratic_i, &
     !$omp divergence, moment_r) &
     !$omp schedule(static)
@@ -534,13 +543,13 @@ contains
         do k = pairs%start(i), pairs%start(i + 1) - 1
           j = pairs%neighbour(k)
           basis(1:nb) = quadratic_basis((p%x(1:dim, j) - p%x(1:dim, i)) / p%h(i), dim)
-          call add_outer(fit, basis, p%mass(j) / p%rho(j) * pairs%w(k), nb)
+          call add_outer(fit, basis, volume(j) * pairs%w(k), nb)
         end do
         do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
           j = wall_pairs%neighbour(k)
           dx(1:dim) = x_image(wall_pairs%maps(wall_pairs%wall(k)), p%x(1:dim, j), dim) - p%x(1:dim, i)
           basis(1:nb) = quadratic_basis(dx(1:dim) / p%h(i), dim)
-          call add_outer(fit, basis, p%mass(j) / p%rho(j) * wall_pairs%w(k), nb)
+          call add_outer(fit, basis, volume(j) * wall_pairs%w(k), nb)
         end do
         call invert_general(fit, nb, invertible)
         if (invertible) then
@@ -550,11 +559,11 @@ contains
         end if
       end if
       if (plain) then
-        call add_plain_gradient(i, pairs, continuity, p, grad, divergence)
+        call add_plain_gradient(i, pairs, continuity, p, volume, grad, divergence)
       else
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
-        weight = p%mass(j) / p%rho(j)
+        weight = volume(j)
         dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
         if (p%has_walls) then
           if (p%ptype(j) == type_virtual) then
@@ -577,7 +586,7 @@ contains
       do k = wall_pairs%start(i), wall_pairs%start(i + 1) - 1
         j = wall_pairs%neighbour(k)
         associate (wall => wall_pairs%maps(wall_pairs%wall(k)))
-          weight = p%mass(j) / p%rho(j)
+          weight = volume(j)
           dv(1:dim) = mirror_vector(wall, p%v(1:dim, j), dim) - p%v(1:dim, i)
           dx(1:dim) = x_image(wall, p%x(1:dim, j), dim) - p%x(1:dim, i)
           if (p%has_walls) then
@@ -626,11 +635,12 @@ contains
   !> The pair sums of velocity_gradient for Cartesian particles without gradient correction or
   !> wall particles: L_i += m_j / rho_j (v_j - v_i) grad_i W_ij and, with `continuity`, the
   !> divergence sum m_j (v_j - v_i) . grad_i W_ij, without the general loop's per-pair tests.
-  pure subroutine add_plain_gradient(i, pairs, continuity, p, grad, divergence)
+  pure subroutine add_plain_gradient(i, pairs, continuity, p, volume, grad, divergence)
     integer, intent(in) :: i
     type(pair_list_t), intent(in) :: pairs
     logical, intent(in) :: continuity
     type(particles_t), intent(in) :: p
+    real(dp), intent(in) :: volume(:)   !< m_j / rho_j
     real(dp), intent(inout) :: grad(3, 3), divergence
     integer :: j, k, dim, a, b
     real(dp) :: dv(3), gw(3), weight, sum_divergence
@@ -641,7 +651,7 @@ contains
     sum_divergence = 0.0_dp
     do k = pairs%start(i), pairs%start(i + 1) - 1
       j = pairs%neighbour(k)
-      weight = p%mass(j) / p%rho(j)
+      weight = volume(j)
       dv(1:dim) = p%v(1:dim, j) - p%v(1:dim, i)
       ! grad_i W_ij = gradient_factor (x_i - x_j)
       gw(1:dim) = pairs%gradient_factor(k) * (p%x(1:dim, i) - p%x(1:dim, j))
