@@ -89,18 +89,24 @@ def sphsim():
     return str(beside) if beside.exists() else "sphsim"
 
 
-def run(across, correction, folder):
+def run(across, correction, folder, formulation="total_lagrangian"):
+    """One run of the case at `across` particles through the thickness. formulation
+    'updated' is the case in the updated form, with the artificial stress it needs to stay
+    whole (Gray et al.'s epsilon 0.3, n = 4)."""
     import h5py
 
-    folder = Path(folder) / f"{across}_{correction}"
+    folder = Path(folder) / f"{across}_{correction}_{formulation}"
     folder.mkdir(parents=True, exist_ok=True)
     spacing = plate.write(folder, across)
     text = (CASES / "oscillating_plate_2d.nml").read_text()
     old_spacing = "spacing = 0.0033333333333333335"
     old_correction = "gradient_correction = 'quadratic'"
-    assert old_spacing in text and old_correction in text
+    old_formulation = "  formulation = 'total_lagrangian'\n"
+    assert old_spacing in text and old_correction in text and old_formulation in text
     text = text.replace(old_spacing, f"spacing = {spacing!r}")
     text = text.replace(old_correction, f"gradient_correction = '{correction}'")
+    if formulation == "updated":
+        text = text.replace(old_formulation, "  artificial_stress = 0.3\n  artificial_stress_exponent = 4.0\n")
     text = text.replace("output_interval = 0.0025", "output_interval = 0.001")
     case = folder / "plate.nml"
     case.write_text(text)
@@ -109,7 +115,8 @@ def run(across, correction, folder):
     done = subprocess.run([sphsim(), str(case), "-o", str(out), "--quiet"], capture_output=True, text=True,
                           env=dict(os.environ, OMP_NUM_THREADS="1"))
     wall = time.perf_counter() - start
-    record = {"across": across, "correction": correction, "spacing": spacing, "wall_seconds": wall}
+    record = {"across": across, "correction": correction, "formulation": formulation, "spacing": spacing,
+              "wall_seconds": wall}
     if done.returncode != 0:
         record["failed"] = (done.stderr or done.stdout).strip().splitlines()[-1:]
         return record
@@ -143,10 +150,16 @@ def plot(data, path):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for correction, marker in (("none", "s"), ("linear", "^"), ("quadratic", "o")):
-        rows = [r for r in data["runs"] if r["correction"] == correction and r.get("period")]
-        if rows:
-            ax.plot([r["across"] for r in rows], [r["period"] for r in rows], marker=marker, label=correction)
+    for formulation, style, name in (("updated", "--", "updated, artificial stress"), ("total_lagrangian", "-",
+                                                                                      "total Lagrangian")):
+        for correction, marker in (("none", "s"), ("linear", "^"), ("quadratic", "o")):
+            rows = sorted((r for r in data["runs"] if r["correction"] == correction and r.get("period")
+                           and r.get("formulation", "updated") == formulation), key=lambda r: r["across"])
+            # the total Lagrangian form always corrects linearly: its 'none' is the linear correction
+            shown = "linear" if formulation == "total_lagrangian" and correction == "none" else correction
+            if rows:
+                ax.plot([r["across"] for r in rows], [r["period"] for r in rows], marker=marker, ls=style,
+                        label=f"{name}, {shown}")
     ax.axhline(THEORY_PERIOD, color="k", ls="--", lw=1, label="thin-plate theory 0.2541 s")
     ax.axhline(data["fem_period"], color="grey", ls=":", lw=1.5, label=f"plane-strain FE {data['fem_period']:.4f} s")
     ax.set_xlabel("particles across the thickness")
@@ -160,7 +173,12 @@ def plot(data, path):
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--across", type=int, nargs="+", default=[6, 10, 14])
-    parser.add_argument("--corrections", nargs="+", default=["quadratic", "linear", "none"])
+    parser.add_argument("--corrections", nargs="+", default=None,
+                        help="default: quadratic, linear, none (updated); quadratic, none (total Lagrangian)")
+    parser.add_argument("--formulations", nargs="+", default=["total_lagrangian", "updated"],
+                        choices=["total_lagrangian", "updated"])
+    parser.add_argument("--merge", action="store_true",
+                        help="keep the runs of the existing JSON that this call does not redo")
     parser.add_argument("--jobs", type=int, default=2, help="runs at a time, one thread each")
     parser.add_argument("--out", type=Path, default=HERE / "results")
     args = parser.parse_args()
@@ -168,9 +186,16 @@ def main():
     fem = {f"{n}x{m}": fem_period(n, m) for n, m in ((40, 4), (80, 8), (160, 16))}
     data = {"theory_period": THEORY_PERIOD, "fem_periods": fem, "fem_period": fem["160x16"], "runs": []}
     print("plane-strain FE periods:", fem, flush=True)
-    jobs = [(a, c) for c in args.corrections for a in args.across]
+    defaults = {"updated": ["quadratic", "linear", "none"], "total_lagrangian": ["quadratic", "none"]}
+    jobs = [(a, c, f) for f in args.formulations for c in (args.corrections or defaults[f]) for a in args.across]
+    if args.merge and (args.out / "oscillating_plate.json").exists():
+        old = json.loads((args.out / "oscillating_plate.json").read_text())["runs"]
+        redo = set(jobs)
+        data["runs"] = [r for r in old if (r["across"], r["correction"], r.get("formulation", "updated")) not in redo]
+        for r in data["runs"]:
+            r.setdefault("formulation", "updated")
     with tempfile.TemporaryDirectory() as scratch, ProcessPoolExecutor(args.jobs) as pool:
-        futures = [pool.submit(run, a, c, scratch) for a, c in jobs]
+        futures = [pool.submit(run, a, c, scratch, f) for a, c, f in jobs]
         for future in futures:
             record = future.result()
             if record.get("period"):

@@ -59,8 +59,9 @@ BENCH_RESULTS = Path(__file__).resolve().parent.parent / "bench" / "results"
 #:   bar, 60 steps after impact, solver phase timers): us_per_particle_step / 73.6 neighbours;
 #: * ``pair_step[(2, 2)]``: bench/results/taylor_axisymmetric.json, the "runs" rows with
 #:   form = "axisymmetric" (full runs, 2 threads): wall_seconds / (particles x steps) / 21.2;
-#: * ``pair_step[(2, 1)]``: bench/results/oscillating_plate.json, the "runs" rows with
-#:   correction = "none" (full runs, one thread each, two at a time): same rule;
+#: * ``pair_step[(2, 1)]``: bench/results/oscillating_plate.json, the "runs" rows of the updated
+#:   formulation (``formulation`` "updated" or absent) with correction = "none" (full runs, one
+#:   thread each, two at a time): same rule;
 #: * ``correction``: the same file, geometric mean over "across" of the time per particle-step
 #:   with the linear / quadratic gradient correction over that without;
 #: * ``direct_pair_test[threads]``: bench/results/search.json, "lattice" row of the direct
@@ -132,11 +133,12 @@ def calibration_from_benchmarks(results_dir=BENCH_RESULTS) -> dict | None:
         pair_step[(2, 2)] = sorted(
             (r["particles"], _per_particle_step_to_pair_step(r["wall_seconds"] / (r["particles"] * r["steps"]), 2))
             for r in axi["runs"] if r["form"] == "axisymmetric")
+        updated = [r for r in plate["runs"] if r.get("formulation", "updated") == "updated"]
         per_step = {(r["correction"], r["across"]): r["wall_seconds"] / (r["particles"] * r["steps"])
-                    for r in plate["runs"]}
+                    for r in updated}
         pair_step[(2, 1)] = sorted(
             (r["particles"], _per_particle_step_to_pair_step(per_step[("none", r["across"])], 2))
-            for r in plate["runs"] if r["correction"] == "none")
+            for r in updated if r["correction"] == "none")
         correction = {"none": 1.0}
         for kind in ("linear", "quadratic"):
             ratios = [per_step[(kind, a)] / per_step[("none", a)]

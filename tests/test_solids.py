@@ -241,12 +241,10 @@ def plate_period(case_path, t_end=0.65):
 @pytest.mark.validation
 def test_oscillating_plate_period(cases):
     # Thin-plate theory: T = 0.2541 s (VALIDATION.md sect. 2); the plane-strain continuum by
-    # finite elements: 0.2552 s (bench/oscillating_plate.py). Issue 4 asks for 3 %: NOT met. With
-    # the quadratic gradient correction the case gives 0.2692 s at 6 across (+5.9 %; 0.313 with the
-    # linear correction), 0.2660 at 10 and 0.2667 at 14: the rest does not fall with resolution.
-    # Most of it is the artificial stress (epsilon 0.3 weakens every nearest-neighbour pair in
-    # tension at any resolution; a free-free plate runs 3 % short without it, 2 % long with it),
-    # which the plate needs to stay whole. This guards what is reached: within 7 %, two periods.
+    # finite elements: 0.2552 s (bench/oscillating_plate.py). The shipped case (6 across, total
+    # Lagrangian with the quadratic correction) gives about +5.5 %; issue 4's 3 % is checked at
+    # 14 across in tests/test_total_lagrangian.py. (The updated form with artificial stress 0.3
+    # stayed 5-6 % long at 6, 10 and 14 across.) This guards the shipped case: within 7 %.
     period, periods = plate_period(cases / "oscillating_plate_2d.nml")
     print(f"period {period:.4f} s ({period / 0.2541 - 1:+.1%} against thin-plate theory)")
     assert periods >= 2

@@ -28,6 +28,7 @@ srcs += files(
   'materials/drucker_prager.f90',
   'materials/material_models.f90',
   'forces/forces.f90',
+  'forces/total_lagrangian.f90',
   'integrate/leapfrog.f90',
   'integrate/time_step.f90',
   'io/xdmf_writer.f90',

@@ -13,7 +13,7 @@ module case_reader
   use drucker_prager, only: plane_strain_constants
   use namelist_parser, only: nml_group_t, parse_namelist_file, split_items, lower_case
   use case_type, only: case_t, material_settings_t, generator_settings_t, resolved_param_t, &
-    correction_none, correction_linear, correction_quadratic, &
+    correction_none, correction_linear, correction_quadratic, formulation_updated, formulation_total_lagrangian, &
     density_summation, &
     density_continuity, model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, &
     wall_settings_t, shape_line, shape_rectangle, shape_box, &
@@ -142,6 +142,7 @@ contains
       call read_generator(context, table, case, case%generators(m), error)
       if (allocated(error)) return
     end do
+    call check_total_lagrangian(path, groups, case, error)
   end subroutine read_case
 
   subroutine read_run(context, table, case, error)
@@ -299,7 +300,46 @@ contains
     case ('quadratic')
       case%sph%gradient_correction = correction_quadratic
     end select
+    call get_string(context, table, 'formulation', text, case, error)
+    if (allocated(error)) return
+    select case (text)
+    case ('updated')
+      case%sph%formulation = formulation_updated
+    case ('total_lagrangian')
+      case%sph%formulation = formulation_total_lagrangian
+    end select
   end subroutine read_sph
+
+  !> formulation = 'total_lagrangian' (total_lagrangian.f90) covers elastic Cartesian solids whose
+  !> neighbours stay those of the start: everything else is refused here, naming what to change.
+  subroutine check_total_lagrangian(path, groups, case, error)
+    character(len=*), intent(in) :: path
+    type(nml_group_t), intent(in) :: groups(:)
+    type(case_t), intent(in) :: case
+    type(error_t), allocatable, intent(out) :: error
+    type(group_context_t) :: context
+    character(len=:), allocatable :: reason
+    integer :: m
+
+    if (case%sph%formulation /= formulation_total_lagrangian) return
+    reason = ''
+    if (case%run%axisymmetric) reason = "geometry = 'axisymmetric' (rings need the updated form)"
+    if (case%sph%artificial_stress > 0.0_dp) reason = 'artificial_stress > 0 (there is no tensile instability to cure)'
+    if (case%sph%xsph_epsilon > 0.0_dp) reason = 'xsph_epsilon > 0 (positions follow the velocities)'
+    if (size(case%walls) > 0) reason = '&wall mirror planes (hold particles with fixed = .true. instead)'
+    if (case%run%has_domain) reason = 'a domain that removes particles'
+    do m = 1, size(case%materials)
+      if (case%materials(m)%model /= model_elastic) reason = 'material id ' // to_text(case%materials(m)%id) // &
+        " is not model = 'elastic'"
+    end do
+    do m = 1, size(case%generators)
+      if (case%generators(m)%wall) reason = '&particles group ' // to_text(m) // ' is a wall of virtual particles'
+    end do
+    if (len(reason) == 0) return
+    call open_group(path, groups, 'sph', 1, context)
+    call fatal_error(error, status_case_error, where(path, entry_line(context, 'formulation')) // &
+      "&sph: formulation = 'total_lagrangian' does not work with " // reason)
+  end subroutine check_total_lagrangian
 
   subroutine read_material(context, table, case, material, error)
     type(group_context_t), intent(in) :: context

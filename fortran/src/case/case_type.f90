@@ -10,11 +10,13 @@ module case_type
   public :: resolved_param_t
   public :: density_summation, density_continuity
   public :: correction_none, correction_linear, correction_quadratic
+  public :: formulation_updated, formulation_total_lagrangian
   public :: model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, wall_settings_t
   public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file, shape_segment
 
   integer, parameter :: density_summation = 1, density_continuity = 2
   integer, parameter :: correction_none = 0, correction_linear = 1, correction_quadratic = 2
+  integer, parameter :: formulation_updated = 1, formulation_total_lagrangian = 2
   integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
   integer, parameter :: model_drucker_prager = 4, model_krieg = 5
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
@@ -55,6 +57,7 @@ module case_type
     real(dp) :: artificial_stress = 0.0_dp
     real(dp) :: artificial_stress_exponent = 4.0_dp
     integer :: gradient_correction = correction_none
+    integer :: formulation = formulation_updated
     integer :: density_filter_interval = 0
   end type sph_settings_t
 

@@ -143,6 +143,12 @@ contains
             ge=0.0_dp, le=1.0_dp), &
       entry('sph', 'artificial_stress_exponent', kind_real, '-', '4', &
             'exponent n of f_ij = W_ij / W(spacing) in the artificial stress', gt=0.0_dp, le=16.0_dp), &
+      entry('sph', 'formulation', kind_string, '-', 'updated', &
+            'solids: updated Lagrangian (the kernel moves with the particles, the thesis) or total &
+            &Lagrangian (sums and kernel gradients of the initial configuration, corrected linearly or, &
+            &with gradient_correction = quadratic, quadratically; St. Venant-Kirchhoff stress; elastic &
+            &material only, no walls; no tensile instability, so no artificial stress; density rho0 / det F)', &
+            choices='updated|total_lagrangian'), &
       entry('sph', 'gradient_correction', kind_string, '-', 'none', &
             'solids: kernel-gradient correction of the velocity gradient and the momentum equation, &
             &exact for linear fields (Randles & Libersky 1996; Bonet & Lok 1999) or for quadratic ones &

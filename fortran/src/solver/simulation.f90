@@ -5,7 +5,8 @@ module simulation
   use kinds, only: dp, i8
   use errors, only: error_t, fatal_error, status_run_failure, status_case_error
   use strings, only: to_text
-  use case_type, only: case_t, density_summation, density_continuity
+  use case_type, only: case_t, density_summation, density_continuity, formulation_total_lagrangian, &
+    correction_quadratic
   use case_reader, only: read_case
   use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual, true_density
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
@@ -15,6 +16,7 @@ module simulation
   use density, only: summation_density, continuity_rate, shepard_density
   use material_models, only: update_material_state, stress_rates, return_mapping
   use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
+  use total_lagrangian, only: reference_state_t, reference_init, reference_rates
   use mirror_walls, only: wall_pairs_t, build_wall_pairs, reflect_escapers
   use stress_tensor, only: von_mises_stress
   use leapfrog, only: start_leapfrog, predict, kick, drift
@@ -36,6 +38,7 @@ module simulation
     type(pair_list_t) :: pairs
     type(search_state_t) :: search
     type(wall_pairs_t) :: wall_pairs
+    type(reference_state_t) :: reference   !< formulation = 'total_lagrangian'
     integer, allocatable :: order(:)   !< new particle order from the last global search
     type(h5part_file_t) :: output
     logical :: has_output = .false.
@@ -110,6 +113,37 @@ contains
     end if
   end subroutine check_fixed_step
 
+  !> The rates of formulation = 'total_lagrangian': the first call searches the neighbours
+  !> once and takes the positions as the reference; every call then evaluates F, the stress and
+  !> the accelerations over the reference neighbours (total_lagrangian.f90).
+  subroutine synchronise_total_lagrangian(sim, t0)
+    type(simulation_t), intent(inout) :: sim
+    integer(i8), intent(inout) :: t0
+    logical :: reorder
+    integer :: i
+    real(dp), allocatable :: lambda(:), mu(:)
+
+    if (.not. sim%reference%ready) then
+      call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
+        sim%order, reorder)
+      if (reorder) call reorder_particles(sim%p, sim%order)
+      call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
+      allocate (lambda(sim%p%n), mu(sim%p%n))
+      do i = 1, sim%p%n
+        associate (material => sim%case%materials(sim%p%material(i)))
+          mu(i) = material%shear_modulus
+          lambda(i) = material%bulk_modulus - 2.0_dp * material%shear_modulus / 3.0_dp
+        end associate
+      end do
+      call reference_init(sim%reference, sim%p, sim%pairs, lambda, mu, &
+        sim%case%sph%gradient_correction == correction_quadratic)
+      call add_time(sim, phase_search, t0)
+    end if
+    call reference_rates(sim%reference, sim%case%sph%alpha, sim%case%sph%beta, sim%case%sph%eta, &
+      sim%case%run%gravity, sim%p)
+    call add_time(sim, phase_stress, t0)
+  end subroutine synchronise_total_lagrangian
+
   !> Evaluate all rates at the current time (idempotent until the next step moves particles).
   subroutine simulation_synchronise(sim, error)
     type(simulation_t), intent(inout) :: sim
@@ -124,6 +158,9 @@ contains
     call predict(sim%p, sim%dt_previous, continuity)
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .false.)
     call add_time(sim, phase_update, t0)
+    if (sim%case%sph%formulation == formulation_total_lagrangian) then
+      call synchronise_total_lagrangian(sim, t0)
+    else
     call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
       sim%order, reorder)
     if (reorder) call reorder_particles(sim%p, sim%order)
@@ -167,6 +204,7 @@ contains
     call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%sph, sim%case%sph%kernel, &
       sim%case%run%gravity, sim%p)
     call add_time(sim, phase_forces, t0)
+    end if
     report = find_non_finite(sim%p)
     if (len(report) > 0) then
       call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
