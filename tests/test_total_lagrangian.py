@@ -70,6 +70,32 @@ def test_a_linear_motion_gives_the_exact_deformation(tmp_path, correction):
     assert np.allclose(state["sxx"][inner], cauchy[0] + pressure, rtol=1e-9, atol=1e-9 * abs(cauchy).max())
 
 
+def test_a_linear_motion_gives_the_exact_deformation_in_3d(tmp_path):
+    # The same in 3D: v = (a x, b y, c z) on a 24^3 cube, the middle after 3 steps.
+    a, b, c_ = 2.0, -1.0, 0.5
+    n = 24
+    grid = (np.arange(n) - 0.5 * (n - 1)) * DX
+    x, y, z = [g.ravel() for g in np.meshgrid(grid, grid, grid, indexing="ij")]
+    path = tmp_path / "cube.particles"
+    np.savetxt(path, np.column_stack([x, y, z, a * x, b * y, c_ * z]), header="x y z vx vy vz")
+    case = pf.Case(
+        run=dict(name="cube", dimension=3, n_steps=3, cfl=0.3, output_interval=0.0),
+        sph=dict(density="continuity", search="position_code", h_factor=1.3, alpha=0.0, beta=0.0,
+                 formulation="total_lagrangian"),
+        materials=[dict(id=1, model="elastic", reference_density=RHO, youngs_modulus=YOUNGS, poisson_ratio=POISSON)],
+        particles=[dict(shape="file", file=str(path), spacing=DX, density=RHO)],
+    )
+    with pf.Simulation(case) as sim:
+        sim.advance(3)
+        state = sim.state()
+        t = sim.info["time"]
+    stretch = np.array([1.0 + a * t, 1.0 + b * t, 1.0 + c_ * t])
+    x0 = np.stack([state["x"], state["y"], state["z"]]) / stretch[:, None]
+    inner = np.abs(x0).max(axis=0) < 0.5 * n * DX - 4 * 2.6e-3
+    assert inner.sum() >= 8
+    assert np.allclose(state["rho"][inner], RHO / stretch.prod(), rtol=1e-12, atol=0.0)
+
+
 def test_a_free_block_keeps_its_momentum(tmp_path):
     rng = np.random.default_rng(3)
     case = block_case(tmp_path, lambda x, y: (rng.normal(0.0, 0.05, x.size), rng.normal(0.0, 0.05, x.size)),
