@@ -4,7 +4,7 @@ stress, forces, update), against the thesis's 3.42 s per step at 28135 nodes (20
 position code; goal here: 100x less) and an independent Python SPH framework's 7.9 us per
 particle-step on one core and 4.3 us on two (VALIDATION.md sect. 9; goal: 3x faster).
 
-    python bench/taylor_bar.py [--steps 60] [--out bench/results]
+    python bench/taylor_bar.py [--steps 60] [--repeats 3] [--out bench/results]
     python bench/taylor_bar.py --accuracy      # full runs at 4636, 10503, 28135 nodes: L/L0, R/R0
 
 Runs `sphsim` (the one next to this Python) on cases written from cases/taylor_bar_3d.nml with
@@ -128,6 +128,8 @@ def plot_accuracy(result, path):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=60, help="time steps per run (default 60)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="runs of each size and thread count, alternating; the fastest is kept (default 3)")
     parser.add_argument("--out", type=Path, default=HERE / "results", help="output folder")
     parser.add_argument("--accuracy", action="store_true",
                         help="instead of timing, run the bar to the end at three resolutions (a few minutes)")
@@ -136,14 +138,26 @@ def main(argv=None):
     if args.accuracy:
         accuracy(args.out)
         return
-    rows = []
+    # Other work on a shared machine only ever adds time: each configuration runs `repeats`
+    # times (rounds over all of them, so a slow spell hits every size alike) and keeps its
+    # fastest run, with every run's total recorded.
+    best, totals = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
-        for nodes in TABLE2:
-            for threads in (1, 2):
-                row = run(nodes, threads, args.steps, Path(tmp))
-                rows.append(row)
-                print(f"N={row['nodes']:6d} threads={threads}: {1e3 * row['seconds_per_step']['total']:8.2f} ms/step, "
-                      f"{row['us_per_particle_step']:.2f} us/particle-step", flush=True)
+        for repeat in range(args.repeats):
+            for nodes in TABLE2:
+                for threads in (1, 2):
+                    row = run(nodes, threads, args.steps, Path(tmp))
+                    key = (nodes, threads)
+                    totals.setdefault(key, []).append(row["seconds_per_step"]["total"])
+                    if key not in best or row["seconds_per_step"]["total"] < best[key]["seconds_per_step"]["total"]:
+                        best[key] = row
+                    print(f"round {repeat + 1}: N={row['nodes']:6d} threads={threads}: "
+                          f"{1e3 * row['seconds_per_step']['total']:8.2f} ms/step, "
+                          f"{row['us_per_particle_step']:.2f} us/particle-step", flush=True)
+    rows = []
+    for key in sorted(best):
+        best[key]["totals_of_each_run"] = totals[key]
+        rows.append(best[key])
     biggest = {r["threads"]: r for r in rows if r["nodes_target"] == 28135}
     verdicts = {
         "thesis_100x_at_28135": {

@@ -245,9 +245,13 @@ contains
       ! Monaghan's artificial viscosity on approaching pairs (as add_pair)
       vr = v_ij(1) * x_ij(1) + v_ij(2) * x_ij(2) + v_ij(3) * x_ij(3)
       if (vr < 0.0_dp) then
+        ! Pi_ij = (-alpha c_ij mu + beta mu^2) / rho_ij, mu = h_ij vr / d, d = r^2 + eta^2 h_ij^2:
+        ! taken as t (beta t - alpha c_ij d) / (d^2 rho_ij), t = h_ij vr, with one division
         h_ij = 0.5_dp * (p%h(i) + p%h(j))
-        mu = h_ij * vr / (x_ij(1)**2 + x_ij(2)**2 + x_ij(3)**2 + eta2 * h_ij * h_ij)
-        pi_ij = (-sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu + sph%beta * mu * mu) / (0.5_dp * (p%rho(i) + p%rho(j)))
+        mu = x_ij(1)**2 + x_ij(2)**2 + x_ij(3)**2 + eta2 * h_ij * h_ij
+        vr = h_ij * vr
+        pi_ij = vr * (sph%beta * vr - sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu) / &
+          (mu * mu * 0.5_dp * (p%rho(i) + p%rho(j)))
         bracket(1:3) = bracket(1:3) - pi_ij
       end if
       force(1) = bracket(1) * grad(1) + bracket(4) * grad(2) + bracket(6) * grad(3)
