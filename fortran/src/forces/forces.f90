@@ -24,7 +24,7 @@ module forces
   implicit none
   private
   public :: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
-  public :: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general
+  public :: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert, monaghan_viscosity
 
 contains
 
@@ -225,7 +225,7 @@ contains
     type(particles_t), intent(in) :: p
     real(dp), intent(inout) :: acc(3), de
     integer :: j, k, dim
-    real(dp) :: bracket(6), x_ij(3), v_ij(3), grad(3), force(3), vr, h_ij, mu, pi_ij, f_n, eta2
+    real(dp) :: bracket(6), x_ij(3), v_ij(3), grad(3), force(3), vr, pi_ij, f_n, eta2
 
     dim = p%dim
     eta2 = sph%eta**2
@@ -245,13 +245,8 @@ contains
       ! Monaghan's artificial viscosity on approaching pairs (as add_pair)
       vr = v_ij(1) * x_ij(1) + v_ij(2) * x_ij(2) + v_ij(3) * x_ij(3)
       if (vr < 0.0_dp) then
-        ! Pi_ij = (-alpha c_ij mu + beta mu^2) / rho_ij, mu = h_ij vr / d, d = r^2 + eta^2 h_ij^2:
-        ! taken as t (beta t - alpha c_ij d) / (d^2 rho_ij), t = h_ij vr, with one division
-        h_ij = 0.5_dp * (p%h(i) + p%h(j))
-        mu = x_ij(1)**2 + x_ij(2)**2 + x_ij(3)**2 + eta2 * h_ij * h_ij
-        vr = h_ij * vr
-        pi_ij = vr * (sph%beta * vr - sph%alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu) / &
-          (mu * mu * 0.5_dp * (p%rho(i) + p%rho(j)))
+        pi_ij = monaghan_viscosity(vr, x_ij(1)**2 + x_ij(2)**2 + x_ij(3)**2, 0.5_dp * (p%h(i) + p%h(j)), &
+          0.5_dp * (p%c(i) + p%c(j)), 0.5_dp * (p%rho(i) + p%rho(j)), sph%alpha, sph%beta, eta2)
         bracket(1:3) = bracket(1:3) - pi_ij
       end if
       force(1) = bracket(1) * grad(1) + bracket(4) * grad(2) + bracket(6) * grad(3)
@@ -261,6 +256,19 @@ contains
       de = de - 0.5_dp * p%mass(j) * (v_ij(1) * force(1) + v_ij(2) * force(2) + v_ij(3) * force(3))
     end do
   end subroutine add_plain_pairs
+
+  !> Monaghan's artificial viscosity of an approaching pair (vr = v_ij . x_ij < 0):
+  !> Pi_ij = (-alpha c_ij mu + beta mu^2) / rho_ij, mu = h_ij vr / d, d = r^2 + eta^2 h_ij^2, taken
+  !> as t (beta t - alpha c_ij d) / (d^2 rho_ij), t = h_ij vr, with one division (c_ij, rho_ij:
+  !> the pair's means; eta2 = eta^2).
+  pure real(dp) function monaghan_viscosity(vr, r2, h_ij, c_ij, rho_ij, alpha, beta, eta2) result(pi_ij)
+    real(dp), intent(in) :: vr, r2, h_ij, c_ij, rho_ij, alpha, beta, eta2
+    real(dp) :: d, t
+
+    d = r2 + eta2 * h_ij * h_ij
+    t = h_ij * vr
+    pi_ij = t * (beta * t - alpha * c_ij * d) / (d * d * rho_ij)
+  end function monaghan_viscosity
 
   !> Monaghan's artificial-stress factor f_ij^n = (W_ij / W(dx))^n (Monaghan 2000; Gray et al.
   !> 2001). A whole exponent (the usual n = 4) is taken by multiplication: a real power is a

@@ -23,12 +23,13 @@ module total_lagrangian
   use pair_list, only: pair_list_t
   use particles, only: particles_t
   use stress_tensor, only: to_voigt
-  use forces, only: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general
+  use forces, only: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert, &
+    monaghan_viscosity
   implicit none
   private
   public :: reference_state_t, reference_init, reference_rates
 
-  !> The reference configuration and the per-step deformation.
+  !> The reference configuration and the per-step stress.
   type :: reference_state_t
     logical :: ready = .false.
     real(dp), allocatable :: volume(:)             !< V_j = m_j / rho0_j
@@ -37,7 +38,6 @@ module total_lagrangian
     integer, allocatable :: reverse(:)             !< entry of (j, i) in row j, for entry (i, j)
     real(dp), allocatable :: kernel_gradient(:, :) !< grad_i W_ij(X) per entry (dim, entries)
     real(dp), allocatable :: gradient(:, :)        !< G_ij, corrected (dim, entries)
-    real(dp), allocatable :: deformation(:, :, :)  !< F_i (3, 3, n)
     real(dp), allocatable :: piola(:, :, :)        !< first Piola-Kirchhoff stress P_i (3, 3, n)
     real(dp), allocatable :: lambda(:), mu(:)      !< Lame constants of each particle's material
   end type reference_state_t
@@ -45,7 +45,7 @@ module total_lagrangian
 contains
 
   !> Take the current positions as the reference: neighbours from `pairs` (searched at these
-  !> positions, with kernel values), kernel gradients, corrected weights; F = I.
+  !> positions, with kernel values), kernel gradients, corrected weights.
   subroutine reference_init(ref, p, pairs, lambda, mu, quadratic)
     type(reference_state_t), intent(out) :: ref
     type(particles_t), intent(in) :: p
@@ -53,8 +53,8 @@ contains
     real(dp), intent(in) :: lambda(:), mu(:)   !< Lame constants of each particle's material
     logical, intent(in) :: quadratic           !< quadratic least-squares weights, else linear
     integer :: i, j, k, dim, n, nb, back
-    real(dp) :: moment(3, 3), b(3, 3), fit(9, 9), d(3)
-    logical :: invertible
+    real(dp) :: moment(3, 3), b(3, 3), fit(9, 9), d(3), inverse(3, 3)
+    logical :: invertible, invertible_m
 
     n = p%n
     dim = p%dim
@@ -66,9 +66,9 @@ contains
     ref%start = pairs%start(1:n + 1)
     ref%neighbour = pairs%neighbour(1:pairs%n_entries)
     allocate (ref%kernel_gradient(dim, pairs%n_entries), ref%gradient(dim, pairs%n_entries), &
-      ref%reverse(pairs%n_entries), ref%deformation(3, 3, n), ref%piola(3, 3, n))
+      ref%reverse(pairs%n_entries), ref%piola(3, 3, n))
     !$omp parallel do default(none) shared(ref, p, pairs, n, dim, nb, quadratic) private(i, j, k, moment, b, fit, d, &
-    !$omp invertible, back) schedule(static) if(n >= parallel_pairs)
+    !$omp invertible, invertible_m, inverse, back) schedule(static) if(n >= parallel_pairs)
     do i = 1, n
       moment = 0.0_dp
       fit = 0.0_dp
@@ -88,7 +88,10 @@ contains
       end do
       invertible = .false.
       if (quadratic) call invert_general(fit, nb, invertible)
-      b = inverse_transpose(moment, dim)
+      ! B_i = M_i^-T; the plain kernel gradient where M_i is singular (too few neighbours)
+      call invert(moment, dim, inverse, invertible_m)
+      b = identity()
+      if (invertible_m) b(1:dim, 1:dim) = transpose(inverse(1:dim, 1:dim))
       do k = ref%start(i), ref%start(i + 1) - 1
         j = ref%neighbour(k)
         if (invertible) then
@@ -98,7 +101,6 @@ contains
           ref%gradient(1:dim, k) = matmul(b(1:dim, 1:dim), ref%kernel_gradient(1:dim, k))
         end if
       end do
-      ref%deformation(:, :, i) = identity()
     end do
     !$omp end parallel do
     ref%ready = .true.
@@ -112,7 +114,7 @@ contains
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, n, a, b
     real(dp) :: f(3, 3), green(3, 3), second(3, 3), first(3, 3), cauchy(3, 3), jacobian, pressure
-    real(dp) :: acc(3), de, x_ij(3), v_ij(3), vr, h_ij, mu_ij, pi_ij, grad(3)
+    real(dp) :: acc(3), de, x_ij(3), v_ij(3), vr, pi_ij, grad(3)
 
     n = p%n
     dim = p%dim
@@ -129,7 +131,6 @@ contains
         end do
       end do
       if (dim < 3) f(dim + 1:3, dim + 1:3) = identity_block(3 - dim)
-      ref%deformation(:, :, i) = f
       green = 0.5_dp * (matmul(transpose(f), f) - identity())
       second = 2.0_dp * ref%mu(i) * green
       second(1, 1) = second(1, 1) + ref%lambda(i) * trace(green)
@@ -154,7 +155,7 @@ contains
     p%drho = 0.0_dp
 
     !$omp parallel do default(none) shared(ref, p, n, dim, alpha, beta, eta, gravity) private(i, j, k, a, b, acc, de, &
-    !$omp x_ij, v_ij, vr, h_ij, mu_ij, pi_ij, grad) schedule(static) if(n >= parallel_pairs)
+    !$omp x_ij, v_ij, vr, pi_ij, grad) schedule(static) if(n >= parallel_pairs)
     do i = 1, n
       acc = 0.0_dp
       de = 0.0_dp
@@ -177,9 +178,8 @@ contains
         x_ij(1:dim) = p%x(1:dim, i) - p%x(1:dim, j)
         vr = dot_product(v_ij(1:dim), x_ij(1:dim))
         if (vr < 0.0_dp) then
-          h_ij = 0.5_dp * (p%h(i) + p%h(j))
-          mu_ij = h_ij * vr / (dot_product(x_ij(1:dim), x_ij(1:dim)) + eta**2 * h_ij**2)
-          pi_ij = (-alpha * 0.5_dp * (p%c(i) + p%c(j)) * mu_ij + beta * mu_ij**2) / (0.5_dp * (p%rho(i) + p%rho(j)))
+          pi_ij = monaghan_viscosity(vr, dot_product(x_ij(1:dim), x_ij(1:dim)), 0.5_dp * (p%h(i) + p%h(j)), &
+            0.5_dp * (p%c(i) + p%c(j)), 0.5_dp * (p%rho(i) + p%rho(j)), alpha, beta, eta**2)
           acc(1:dim) = acc(1:dim) - p%mass(j) * pi_ij * grad(1:dim)
           de = de + 0.5_dp * p%mass(j) * pi_ij * dot_product(v_ij(1:dim), grad(1:dim))
         end if
@@ -219,30 +219,5 @@ contains
     determinant = m(1, 1) * (m(2, 2) * m(3, 3) - m(2, 3) * m(3, 2)) - m(1, 2) * (m(2, 1) * m(3, 3) - m(2, 3) * m(3, 1)) &
       + m(1, 3) * (m(2, 1) * m(3, 2) - m(2, 2) * m(3, 1))
   end function determinant
-
-  !> M^-T in the leading dim x dim block (identity elsewhere); the identity where M is
-  !> singular (a particle without enough neighbours keeps the plain kernel gradient).
-  pure function inverse_transpose(moment, dim) result(b)
-    real(dp), intent(in) :: moment(3, 3)
-    integer, intent(in) :: dim
-    real(dp) :: b(3, 3), m(3, 3), det, scale
-
-    b = identity()
-    m = identity()
-    m(1:dim, 1:dim) = moment(1:dim, 1:dim)
-    det = determinant(m)
-    scale = maxval(abs(m(1:dim, 1:dim)))**dim
-    if (.not. (abs(det) > 1.0e-10_dp * scale)) return
-    ! the adjugate over the determinant, transposed
-    b(1, 1) = (m(2, 2) * m(3, 3) - m(2, 3) * m(3, 2)) / det
-    b(2, 1) = -(m(1, 2) * m(3, 3) - m(1, 3) * m(3, 2)) / det
-    b(3, 1) = (m(1, 2) * m(2, 3) - m(1, 3) * m(2, 2)) / det
-    b(1, 2) = -(m(2, 1) * m(3, 3) - m(2, 3) * m(3, 1)) / det
-    b(2, 2) = (m(1, 1) * m(3, 3) - m(1, 3) * m(3, 1)) / det
-    b(3, 2) = -(m(1, 1) * m(2, 3) - m(1, 3) * m(2, 1)) / det
-    b(1, 3) = (m(2, 1) * m(3, 2) - m(2, 2) * m(3, 1)) / det
-    b(2, 3) = -(m(1, 1) * m(3, 2) - m(1, 2) * m(3, 1)) / det
-    b(3, 3) = (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) / det
-  end function inverse_transpose
 
 end module total_lagrangian

@@ -847,7 +847,7 @@ contains
     real(dp), intent(in) :: distance2(:)
     integer, intent(inout) :: lower(:), spilled(:), sources(:)
     type(pair_list_t), intent(inout) :: pairs
-    integer :: n, i, j, k, first, row_first, row_last, scan_first, source, target
+    integer :: n, i, j, k, first, row_first, row_last, scan_first, target
 
     n = size(h)
     ! Row i's upper part (with its kernel values), mirrored at once into the lower parts of
@@ -855,8 +855,8 @@ contains
     ! pairs of earlier threads' rows that fall in this range. Row j's lower part thus holds i
     ! in ascending order whatever the thread count.
     !$omp parallel default(none) shared(h, start, pairs, n, dim, kernel_id, kept, distance2, upper, lower, spilled, &
-    !$omp row_max, sources, with_kernel, uniform_h) private(i, j, k, first, row_first, row_last, scan_first, source, &
-    !$omp target) if(n >= parallel_pairs)
+    !$omp row_max, sources, with_kernel, uniform_h) private(i, j, k, first, row_first, row_last, scan_first, target) &
+    !$omp if(n >= parallel_pairs)
     call thread_rows(n, row_first, row_last)
     do i = row_first, row_last
       lower(i) = pairs%start(i) + spilled(i)
@@ -877,26 +877,14 @@ contains
         call pair_kernel_row(kernel_id, dim, pairs%w(first:first + upper(i) - 1), &
           pairs%gradient_factor(first:first + upper(i) - 1))
       end if
-      do source = first, first + upper(i) - 1
-        j = pairs%neighbour(source)
-        if (j > row_last) cycle
-        target = lower(j)
-        lower(j) = target + 1
-        pairs%neighbour(target) = i
-        if (with_kernel) sources(target) = source
-      end do
+      call mirror_row(i, first, first + upper(i) - 1, row_first, row_last, with_kernel, lower, pairs%neighbour, &
+        sources)
     end do
     !$omp barrier
     scan_first = first_sender(row_max, row_first)
     do i = scan_first, row_first - 1
-      do source = pairs%start(i + 1) - upper(i), pairs%start(i + 1) - 1
-        j = pairs%neighbour(source)
-        if (j < row_first .or. j > row_last) cycle
-        target = spilled(j)
-        spilled(j) = target + 1
-        pairs%neighbour(target) = i
-        if (with_kernel) sources(target) = source
-      end do
+      call mirror_row(i, pairs%start(i + 1) - upper(i), pairs%start(i + 1) - 1, row_first, row_last, with_kernel, &
+        spilled, pairs%neighbour, sources)
     end do
     if (with_kernel) then
       ! The lower parts' kernel values, gathered row by row from their pairs' upper entries:
@@ -936,6 +924,26 @@ contains
     if (.not. allocated(scratch%distance2)) allocate (scratch%distance2(merge(capacity, 1, with_kernel)))
     if (.not. allocated(scratch%sources)) allocate (scratch%sources(1))
   end subroutine prepare_scratch
+
+  !> Row i's upper entries source_first..source_last whose neighbour j is one of the rows
+  !> row_first..row_last: i written into row j's lower part at cursor(j), which moves on, and
+  !> (with the kernel) the entry it came from into sources.
+  pure subroutine mirror_row(i, source_first, source_last, row_first, row_last, with_kernel, cursor, neighbour, &
+      sources)
+    integer, intent(in) :: i, source_first, source_last, row_first, row_last
+    logical, intent(in) :: with_kernel
+    integer, intent(inout) :: cursor(:), neighbour(:), sources(:)
+    integer :: source, j, target
+
+    do source = source_first, source_last
+      j = neighbour(source)
+      if (j < row_first .or. j > row_last) cycle
+      target = cursor(j)
+      cursor(j) = target + 1
+      neighbour(target) = i
+      if (with_kernel) sources(target) = source
+    end do
+  end subroutine mirror_row
 
   !> The rows this thread filters and receives mirrored pairs for: its static share
   !> row_first..row_last of 1..n.

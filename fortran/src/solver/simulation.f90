@@ -113,21 +113,28 @@ contains
     end if
   end subroutine check_fixed_step
 
+  !> The pair list of the current positions; a global search may reorder the particles.
+  subroutine find_neighbours(sim)
+    type(simulation_t), intent(inout) :: sim
+    logical :: reorder
+
+    call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
+      sim%order, reorder)
+    if (reorder) call reorder_particles(sim%p, sim%order)
+    call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
+  end subroutine find_neighbours
+
   !> The rates of formulation = 'total_lagrangian': the first call searches the neighbours
   !> once and takes the positions as the reference; every call then evaluates F, the stress and
   !> the accelerations over the reference neighbours (total_lagrangian.f90).
   subroutine synchronise_total_lagrangian(sim, t0)
     type(simulation_t), intent(inout) :: sim
     integer(i8), intent(inout) :: t0
-    logical :: reorder
     integer :: i
     real(dp), allocatable :: lambda(:), mu(:)
 
     if (.not. sim%reference%ready) then
-      call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
-        sim%order, reorder)
-      if (reorder) call reorder_particles(sim%p, sim%order)
-      call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
+      call find_neighbours(sim)
       allocate (lambda(sim%p%n), mu(sim%p%n))
       do i = 1, sim%p%n
         associate (material => sim%case%materials(sim%p%material(i)))
@@ -149,7 +156,7 @@ contains
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
     integer(i8) :: t0
-    logical :: continuity, reorder
+    logical :: continuity
     character(len=:), allocatable :: report
 
     if (sim%synchronised) return
@@ -161,10 +168,7 @@ contains
     if (sim%case%sph%formulation == formulation_total_lagrangian) then
       call synchronise_total_lagrangian(sim, t0)
     else
-    call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
-      sim%order, reorder)
-    if (reorder) call reorder_particles(sim%p, sim%order)
-    call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
+    call find_neighbours(sim)
     call build_wall_pairs(sim%case%walls, sim%p%x, sim%p%h, sim%p%v, sim%p%p, sim%p%stress, sim%case%sph%kernel, &
       sim%pairs, sim%wall_pairs)
     call add_time(sim, phase_search, t0)
