@@ -9,9 +9,13 @@ py = import('python').find_installation(pure: false)
 
 # Release builds: -O3 with the instruction set of the machine that builds (safe: the wheel is
 # built and run on the same machine). Debug builds trap invalid arithmetic and check bounds.
+# -fno-semantic-interposition: the library is built position-independent (-fPIC) for the
+# Python extension, and without it GCC may not inline a public module procedure into its own
+# module ("function body can be overwritten at link time"), e.g. the artificial viscosity of
+# the pair loop; nothing here relies on replacing a library symbol at load time.
 fortran_args = ['-ffree-line-length-none']
 if get_option('buildtype') == 'release'
-  fortran_args += ['-O3', '-funroll-loops']
+  fortran_args += ['-O3', '-funroll-loops'] + fc.get_supported_arguments('-fno-semantic-interposition')
   if get_option('native')
     fortran_args += fc.get_supported_arguments('-march=native')
   endif

@@ -103,3 +103,21 @@ def test_pair_row_matches_the_kernel(api, name, dim):
             assert factor[k] == 0.0
     assert np.all(w[r >= KERNELS[name] * h] == 0.0) and np.all(factor[r >= KERNELS[name] * h] == 0.0)
     assert api.api_pair_kernel_row("no_such_kernel", dim, r, h)[2] != 0
+
+
+@pytest.mark.parametrize("name", KERNELS)
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_gradient_row_gives_the_pair_rows_gradients(api, name, dim):
+    # Pair lists that store no W (a run whose sums read only gradients) take their gradient
+    # factors from a second row routine: bit for bit those of the full row, zero at r = 0.
+    rng = np.random.default_rng(11)
+    h = rng.uniform(0.5, 1.5, 300)
+    r = h * np.linspace(0.0, 1.1 * KERNELS[name], 300)
+    _, factor, status = api.api_pair_kernel_row(name, dim, r, h)
+    assert status == 0
+    gradient_only, status = api.api_pair_gradient_row(name, dim, r, h)
+    assert status == 0
+    assert np.array_equal(gradient_only, factor)
+    assert gradient_only[0] == 0.0 and np.any(gradient_only != 0.0)
+    assert api.api_pair_gradient_row("no_such_kernel", dim, r, h)[1] != 0
+    assert api.api_pair_gradient_row(name, dim, r, -h)[1] != 0

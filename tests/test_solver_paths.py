@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import pysph_fortran as pf
-from conftest import find_sphsim, run_sphsim
+from conftest import CASES as CASES_DIR, find_sphsim, run_sphsim
 
 
 def frames_equal(path_a, path_b):
@@ -165,3 +165,41 @@ def assert_thread_independent(path, folder):
     with pf.Results(outputs[0]) as results:
         assert len(results.frame(-1)["x"]) > 1000        # above the threshold for threading
     assert frames_equal(*outputs)
+
+
+def coarse_taylor_bar(tmp_path, search):
+    """The 3D Taylor bar at 1 mm (about 1 800 particles), 40 steps into the impact."""
+    model = pf.Case.from_file(CASES_DIR / "taylor_bar_3d.nml")
+    model.run.update({"t_end": 0.0, "n_steps": 40, "output_interval": 0.0})
+    model.sph.update({"search": search})
+    model.particles[0].update({"spacing": 1.0e-3})
+    return model.write(tmp_path / f"taylor_{search}.nml")
+
+
+def test_solid_pair_sweep_does_not_depend_on_thread_count(tmp_path):
+    # A Cartesian solid without corrections or wall particles sums its velocity gradient in
+    # the momentum sweep, over pairs that store no W (position code): still thread-independent.
+    assert_thread_independent(coarse_taylor_bar(tmp_path, "position_code"), tmp_path)
+
+
+def test_pairs_without_kernel_values_give_the_same_bar(tmp_path):
+    # The position code skips W for the Taylor bar (no sum reads it); the cell list stores W
+    # and gradients as before. The pair sets agree, only the order of the sums differs, so
+    # after 40 steps of plastic flow the fields agree to round-off (stated bounds: positions
+    # 1e-12 of the bar length, stresses 1e-9 of the yield stress).
+    outputs = {}
+    for search in ("position_code", "cell_list"):
+        out = tmp_path / f"{search}.h5"
+        result = run_sphsim(coarse_taylor_bar(tmp_path, search), "-o", out, "--quiet", threads=1)
+        assert result.returncode == 0, result.stderr
+        with pf.Results(out) as results:
+            frame = results.frame(-1)
+        order = np.argsort(frame["id"])
+        outputs[search] = {k: np.asarray(frame[k])[order] for k in ("x", "y", "z", "vz", "sxx", "szz", "plastic_strain")}
+    a, b = outputs["position_code"], outputs["cell_list"]
+    assert a["plastic_strain"].max() > 0.01                 # the bar is flowing plastically
+    for key in ("x", "y", "z"):
+        assert np.max(np.abs(a[key] - b[key])) < 1e-12 * 25.4e-3
+    assert np.max(np.abs(a["vz"] - b["vz"])) < 1e-9 * 220.0
+    for key in ("sxx", "szz"):
+        assert np.max(np.abs(a[key] - b[key])) < 1e-9 * 500.0e6

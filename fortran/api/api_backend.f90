@@ -9,7 +9,7 @@ module api_backend
   use case_type, only: case_t
   use case_reader, only: read_case
   use parameters, only: describe_parameters
-  use kernel, only: kernel_w_dwdr, pair_kernel_row, kernel_support, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+  use kernel, only: kernel_w_dwdr, pair_kernel_row, pair_gradient_row, kernel_support, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
   use neighbour_search, only: search_state_t, search_settings_t, search_prepare, search_pairs, &
     compare_with_direct, sorted, search_direct, search_cell_list, search_position_code, box_side
   use position_code, only: sort_auto, sort_insertion, sort_radix, candidates_to_pairs, code_grid_t, &
@@ -27,6 +27,7 @@ module api_backend
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
   public :: backend_time_search, backend_time_resort, backend_field_names, backend_material_point
   public :: backend_krieg_point, backend_drucker_prager_point, backend_pair_kernel_row, backend_time_phases
+  public :: backend_pair_gradient_row
 
   integer, parameter :: message_length = 2048
 
@@ -187,6 +188,23 @@ contains
     gradient_factor = h
     call pair_kernel_row(kernel_id_of(kernel_name), dim, w, gradient_factor)
   end subroutine backend_pair_kernel_row
+
+  !> See api_pair_gradient_row; status 2 for an unknown kernel or invalid arguments.
+  subroutine backend_pair_gradient_row(kernel_name, dim, r, h, gradient_factor, status)
+    character(len=*), intent(in) :: kernel_name
+    integer, intent(in) :: dim
+    real(dp), intent(in) :: r(:), h(:)
+    real(dp), intent(out) :: gradient_factor(:)
+    integer, intent(out) :: status
+
+    gradient_factor = 0.0_dp
+    status = status_case_error
+    if (kernel_id_of(kernel_name) == 0 .or. dim < 1 .or. dim > 3) return
+    if (any(h <= 0.0_dp) .or. any(r < 0.0_dp)) return
+    status = status_ok
+    gradient_factor = h
+    call pair_gradient_row(kernel_id_of(kernel_name), dim, r**2, gradient_factor)
+  end subroutine backend_pair_gradient_row
 
   !> Kernel id of a kernel's name, 0 for an unknown name.
   pure integer function kernel_id_of(kernel_name) result(kernel_id)
@@ -353,7 +371,7 @@ contains
       do r = 1, max(repeats, 1)
         call system_clock(t0, rate)
         call candidates_to_pairs(xs, hs, kernel_support(kernel_cubic_spline), state%candidate_start, &
-          state%candidates, pairs, 0, state%scratch)
+          state%candidates, pairs, 0, state%scratch, .false.)
         call system_clock(t1)
         local = min(local, real(t1 - t0, dp) / real(rate, dp))
       end do
@@ -399,7 +417,7 @@ contains
       call system_clock(t(3))
       call build_candidates(xs, hs, codes, grid, kappa, skin_factor * h_max, start, candidates, buffers)
       call system_clock(t(4))
-      call candidates_to_pairs(xs, hs, kappa, start, candidates, pairs, 0, scratch)
+      call candidates_to_pairs(xs, hs, kappa, start, candidates, pairs, 0, scratch, .false.)
       call system_clock(t(5))
       do phase = 1, 5
         seconds(phase) = real(t(phase) - t(phase - 1), dp) / real(rate, dp)

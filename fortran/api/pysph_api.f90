@@ -7,13 +7,14 @@ module pysph_api
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
     backend_check_pairs, backend_time_search, backend_time_resort, backend_field_names, backend_material_point, &
-    backend_krieg_point, backend_drucker_prager_point, backend_pair_kernel_row, backend_time_phases
+    backend_krieg_point, backend_drucker_prager_point, backend_pair_kernel_row, backend_time_phases, &
+    backend_pair_gradient_row
   implicit none
   private
   public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
   public :: api_time_search, api_time_resort, api_field_names, api_material_point, api_krieg_point
-  public :: api_drucker_prager_point, api_pair_kernel_row, api_time_phases
+  public :: api_drucker_prager_point, api_pair_kernel_row, api_time_phases, api_pair_gradient_row
 
 contains
 
@@ -111,6 +112,17 @@ contains
     integer, intent(out) :: status
     call backend_pair_kernel_row(kernel_name, dim, r, h, w, gradient_factor, status)
   end subroutine api_pair_kernel_row
+
+  !> (dW/dr)/r alone of n pairs, by the row routine of pair lists that store no W
+  !> (kernel:pair_gradient_row); the same numbers as api_pair_kernel_row's gradient_factor.
+  subroutine api_pair_gradient_row(kernel_name, dim, n, r, h, gradient_factor, status)
+    character(len=*), intent(in) :: kernel_name
+    integer, intent(in) :: dim, n
+    real(dp), intent(in) :: r(n), h(n)
+    real(dp), intent(out) :: gradient_factor(n)
+    integer, intent(out) :: status
+    call backend_pair_gradient_row(kernel_name, dim, r, h, gradient_factor, status)
+  end subroutine api_pair_gradient_row
 
   !> Pairs of the first n of the points x(:, 1:n) by one search method ('direct', 'cell_list',
   !> 'position_code'): neighbours of point i are neighbour(start(i):start(i+1)-1), ascending;

@@ -23,10 +23,31 @@ module forces
   use stress_tensor, only: to_matrix, principal_axes
   implicit none
   private
-  public :: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
+  public :: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, plain_pairs
   public :: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert, monaghan_viscosity
 
 contains
+
+  !> Whether the pair sums of momentum_and_energy and velocity_gradient take the plain loops
+  !> (add_plain_pairs, add_plain_gradient): Cartesian particles, no gradient correction, no wall
+  !> particles. Where they do, one sweep can do both (momentum_and_energy's gradient_sums).
+  pure logical function plain_pairs(p)
+    type(particles_t), intent(in) :: p
+    plain_pairs = .not. (p%axisymmetric .or. size(p%grad_correction, 3) > 0 .or. p%has_walls)
+  end function plain_pairs
+
+  !> m_j / rho_j once a particle, not once a pair: a division is the costliest step of a sum.
+  subroutine particle_volumes(p, volume)
+    type(particles_t), intent(in) :: p
+    real(dp), intent(out) :: volume(:)
+    integer :: i
+
+    !$omp parallel do default(none) shared(p, volume) private(i) schedule(static) if(p%n >= parallel_light)
+    do i = 1, p%n
+      volume(i) = p%mass(i) / p%rho(i)
+    end do
+    !$omp end parallel do
+  end subroutine particle_volumes
 
   !> sigma/rho^2 of each particle as (xx, yy, zz, xy, yz, zx).
   subroutine stress_over_rho2(p, a)
@@ -44,18 +65,24 @@ contains
     !$omp end parallel do
   end subroutine stress_over_rho2
 
-  subroutine momentum_and_energy(pairs, wall_pairs, sph, kernel_id, gravity, p)
+  !> With `gradient_sums` (only where plain_pairs holds), the same sweep over the pairs
+  !> also sums the velocity gradient's pair part into p%grad_v and minus its divergence into
+  !> p%drho, for velocity_gradient to finish (pair_sums_done): one pass over the pair list
+  !> instead of two, in the same order, so the sums are the same to the last bit.
+  subroutine momentum_and_energy(pairs, wall_pairs, sph, kernel_id, gravity, gradient_sums, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(sph_settings_t), intent(in) :: sph
     integer, intent(in) :: kernel_id
     real(dp), intent(in) :: gravity(3)
+    logical, intent(in) :: gradient_sums
     type(particles_t), intent(inout) :: p
-    real(dp), allocatable :: a(:, :), w_ref(:)
+    real(dp), allocatable :: a(:, :), w_ref(:), volume(:)
     integer :: i, j, k, dim
     real(dp) :: acc(3), de, v_j(3), a_j(6), r_j(6), bracket(6), f_n, grad(3), acc_pair(3), n_j(3), push
     real(dp) :: contact(9), wall_acc(3), part_i(6), part_j(6), grad_j(3), d_ij(3), image(3), hoop_q, wall_q
-    logical :: use_artificial, corrected, plain
+    real(dp) :: grad_v(3, 3), divergence
+    logical :: use_artificial, corrected, plain, fuse
 
     dim = p%dim
     allocate (a(6, p%n))
@@ -63,7 +90,15 @@ contains
     use_artificial = size(p%artificial, 2) > 0
     corrected = size(p%grad_correction, 3) > 0
     ! Cartesian particles, no correction, no wall particles: add_plain_pairs
-    plain = .not. (p%axisymmetric .or. corrected .or. p%has_walls)
+    plain = plain_pairs(p)
+    ! (velocity_gradient uses its own pair loop wherever this one is not plain)
+    fuse = gradient_sums .and. plain
+    if (fuse) then
+      allocate (volume(p%n))
+      call particle_volumes(p, volume)
+    else
+      allocate (volume(0))
+    end if
     allocate (w_ref(p%n))
     if (use_artificial) then
       do i = 1, p%n
@@ -73,8 +108,9 @@ contains
     v_j = 0.0_dp
     r_j = 0.0_dp
     !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, a, w_ref, dim, use_artificial, gravity, &
-    !$omp corrected, plain) private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, acc_pair, n_j, push, contact, &
-    !$omp wall_acc, part_i, part_j, grad_j, d_ij, image, hoop_q, wall_q) &
+    !$omp corrected, plain, fuse, volume) private(i, j, k, acc, de, v_j, a_j, r_j, bracket, f_n, grad, &
+    !$omp acc_pair, n_j, push, contact, wall_acc, part_i, part_j, grad_j, d_ij, image, hoop_q, wall_q, grad_v, &
+    !$omp divergence) &
     !$omp schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
       acc = 0.0_dp
@@ -91,7 +127,13 @@ contains
         end if
       end if
       if (plain) then
-        call add_plain_pairs(i, pairs, a, w_ref, use_artificial, sph, p, acc, de)
+        grad_v = 0.0_dp
+        divergence = 0.0_dp
+        call add_plain_pairs(i, pairs, a, w_ref, use_artificial, sph, p, fuse, volume, acc, de, grad_v, divergence)
+        if (fuse) then
+          p%grad_v(:, :, i) = grad_v
+          p%drho(i) = -divergence
+        end if
       else
       do k = pairs%start(i), pairs%start(i + 1) - 1
         j = pairs%neighbour(k)
@@ -216,16 +258,21 @@ contains
   !> or wall particles, the common case (the Taylor bar spends most of its time here): the same
   !> terms as the general loop with add_pair, without its per-pair tests for rings, corrections
   !> and wall particles. (A branch-free artificial viscosity, min(vr, 0), measured 4 % slower.)
-  pure subroutine add_plain_pairs(i, pairs, a, w_ref, use_artificial, sph, p, acc, de)
+  !> With `with_gradient`, also the pair sums of add_plain_gradient, term for term in the same
+  !> order (dv = v_j - v_i = -v_ij exactly): L_i += m_j/rho_j dv (x) grad_i W_ij and the
+  !> divergence sum m_j dv . grad_i W_ij.
+  pure subroutine add_plain_pairs(i, pairs, a, w_ref, use_artificial, sph, p, with_gradient, volume, acc, de, &
+      grad_v, divergence)
     integer, intent(in) :: i
     type(pair_list_t), intent(in) :: pairs
     real(dp), intent(in) :: a(:, :), w_ref(:)
-    logical, intent(in) :: use_artificial
+    logical, intent(in) :: use_artificial, with_gradient
     type(sph_settings_t), intent(in) :: sph
     type(particles_t), intent(in) :: p
-    real(dp), intent(inout) :: acc(3), de
-    integer :: j, k, dim
-    real(dp) :: bracket(6), x_ij(3), v_ij(3), grad(3), force(3), vr, pi_ij, f_n, eta2
+    real(dp), intent(in) :: volume(:)   !< m_j / rho_j, used with `with_gradient`
+    real(dp), intent(inout) :: acc(3), de, grad_v(3, 3), divergence
+    integer :: j, k, dim, c, b
+    real(dp) :: bracket(6), x_ij(3), v_ij(3), grad(3), force(3), vr, pi_ij, f_n, eta2, weight
 
     dim = p%dim
     eta2 = sph%eta**2
@@ -242,6 +289,15 @@ contains
       x_ij(1:dim) = p%x(1:dim, i) - p%x(1:dim, j)
       v_ij(1:dim) = p%v(1:dim, i) - p%v(1:dim, j)
       grad = pairs%gradient_factor(k) * x_ij
+      if (with_gradient) then
+        weight = volume(j)
+        divergence = divergence - p%mass(j) * (v_ij(1) * grad(1) + v_ij(2) * grad(2) + v_ij(3) * grad(3))
+        do b = 1, 3
+          do c = 1, 3
+            grad_v(c, b) = grad_v(c, b) - weight * v_ij(c) * grad(b)
+          end do
+        end do
+      end if
       ! Monaghan's artificial viscosity on approaching pairs (as add_pair)
       vr = v_ij(1) * x_ij(1) + v_ij(2) * x_ij(2) + v_ij(3) * x_ij(3)
       if (vr < 0.0_dp) then
@@ -506,11 +562,13 @@ contains
   !> With `continuity`, the same pass also gives the density rate of density:continuity_rate
   !> (uncorrected kernel gradients, m_j weights; cell areas m_j/eta_j for rings), which saves
   !> solids a sweep over the pairs.
-  subroutine velocity_gradient(pairs, wall_pairs, correction, continuity, p)
+  !> With `pair_sums_done`, momentum_and_energy(gradient_sums) has already summed the pairs of
+  !> the plain case into p%grad_v and p%drho; the mirror images and the rest are added here.
+  subroutine velocity_gradient(pairs, wall_pairs, correction, continuity, pair_sums_done, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     integer, intent(in) :: correction
-    logical, intent(in) :: continuity
+    logical, intent(in) :: continuity, pair_sums_done
     type(particles_t), intent(inout) :: p
     integer :: i, j, k, dim, nb
     real(dp) :: grad(3, 3), moment(3, 3), dv(3), dx(3), gw(3), weight, inverse(3, 3), n(3)
@@ -521,17 +579,13 @@ contains
     dim = p%dim
     nb = basis_size(dim)
     ! Cartesian particles, no correction, no wall particles: add_plain_gradient
-    plain = .not. (p%axisymmetric .or. p%has_walls .or. correction /= correction_none)
+    plain = plain_pairs(p) .and. correction == correction_none
     dv = 0.0_dp
     dx = 0.0_dp
-    ! m_j / rho_j once a particle, not once a pair: a division is the costliest step of the sum
     allocate (volume(p%n))
-    !$omp parallel do default(none) shared(p, volume) private(i) schedule(static) if(p%n >= parallel_light)
-    do i = 1, p%n
-      volume(i) = p%mass(i) / p%rho(i)
-    end do
-    !$omp end parallel do
-    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, correction, nb, continuity, plain, volume) &
+    call particle_volumes(p, volume)
+    !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, correction, nb, continuity, plain, volume, &
+    !$omp pair_sums_done) &
     !$omp private(i, j, k, grad, moment, dv, dx, gw, weight, inverse, invertible, n, fit, basis, quadratic_i, &
     !$omp divergence, moment_r) &
     !$omp schedule(static)
@@ -570,7 +624,14 @@ contains
           quadratic_i = .true.
         end if
       end if
-      if (plain) then
+      if (plain .and. pair_sums_done) then
+        grad = p%grad_v(:, :, i)
+        if (continuity) then
+          divergence = -p%drho(i)
+        else
+          p%drho(i) = 0.0_dp     ! the momentum sweep's divergence is not a rate here
+        end if
+      else if (plain) then
         call add_plain_gradient(i, pairs, continuity, p, volume, grad, divergence)
       else
       do k = pairs%start(i), pairs%start(i + 1) - 1

@@ -13,7 +13,7 @@ module kernel
   use kinds, only: dp
   implicit none
   private
-  public :: kernel_support, kernel_w, kernel_w_dwdr, pair_kernel_values, pair_kernel_row
+  public :: kernel_support, kernel_w, kernel_w_dwdr, pair_kernel_values, pair_kernel_row, pair_gradient_row
   public :: kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
 
   integer, parameter :: kernel_cubic_spline = 1, kernel_quintic_spline = 2, kernel_wendland_c2 = 3
@@ -88,14 +88,7 @@ contains
 
     select case (kernel_id)
     case (kernel_cubic_spline)
-      select case (dim)
-      case (1)
-        norm = 1.0_dp
-      case (2)
-        norm = 15.0_dp / (7.0_dp * pi)
-      case default
-        norm = 3.0_dp / (2.0_dp * pi)
-      end select
+      norm = cubic_norm(dim)
       do k = 1, size(w)
         r2 = w(k)
         inv_h = 1.0_dp / gradient_factor(k)
@@ -117,6 +110,50 @@ contains
       end do
     end select
   end subroutine pair_kernel_row
+
+  !> The cubic spline's normalisation times h^dim: 1, 15/(7 pi), 3/(2 pi) in 1, 2, 3 D.
+  pure real(dp) function cubic_norm(dim) result(norm)
+    integer, intent(in) :: dim
+
+    select case (dim)
+    case (1)
+      norm = 1.0_dp
+    case (2)
+      norm = 15.0_dp / (7.0_dp * pi)
+    case default
+      norm = 3.0_dp / (2.0_dp * pi)
+    end select
+  end function cubic_norm
+
+  !> The gradient factors of pair_kernel_row alone, for pair lists whose W no sum reads (a
+  !> Taylor bar: continuity density, no artificial stress): on entry gradient_factor holds h_ij,
+  !> on exit (dW/dr)/r at the squared distances r2, the same numbers pair_kernel_row gives.
+  pure subroutine pair_gradient_row(kernel_id, dim, r2, gradient_factor)
+    integer, intent(in) :: kernel_id, dim
+    real(dp), contiguous, intent(in) :: r2(:)
+    real(dp), contiguous, intent(inout) :: gradient_factor(:)
+    real(dp) :: norm, inv_h, q, t, sigma, slope, inv_h2, w
+    integer :: k
+
+    select case (kernel_id)
+    case (kernel_cubic_spline)
+      norm = cubic_norm(dim)
+      do k = 1, size(r2)
+        inv_h = 1.0_dp / gradient_factor(k)
+        q = sqrt(r2(k)) * inv_h
+        t = 2.0_dp - q
+        inv_h2 = inv_h * inv_h
+        sigma = norm * merge(inv_h2 * inv_h, merge(inv_h2, inv_h, dim == 2), dim == 3)
+        slope = merge(-2.0_dp + 1.5_dp * q, merge(-0.5_dp * t * t / max(q, 1.0_dp), 0.0_dp, q < 2.0_dp), q < 1.0_dp)
+        gradient_factor(k) = merge(sigma * inv_h2 * slope, 0.0_dp, r2(k) > 0.0_dp)
+      end do
+    case default
+      do k = 1, size(r2)
+        call pair_kernel_values(kernel_id, dim, sqrt(r2(k)), gradient_factor(k), w, slope)
+        gradient_factor(k) = slope
+      end do
+    end select
+  end subroutine pair_gradient_row
 
   pure subroutine cubic_spline(dim, q, h, w, dwdr)
     integer, intent(in) :: dim

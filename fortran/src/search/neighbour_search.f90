@@ -95,15 +95,17 @@ contains
   end subroutine search_prepare
 
   !> The pair list of the current positions, with kernel values and gradients (unless
-  !> `kernel_values` is false: benchmarks time the search alone).
-  subroutine search_pairs(state, settings, x, h, pairs, kernel_values)
+  !> `kernel_values` is false: benchmarks time the search alone). With `w_needed` false the
+  !> position code stores the gradient factors alone (pair_list); the other methods store both.
+  subroutine search_pairs(state, settings, x, h, pairs, kernel_values, w_needed)
     type(search_state_t), intent(inout) :: state
     type(search_settings_t), intent(in) :: settings
     real(dp), intent(in) :: x(:, :), h(:)
     type(pair_list_t), intent(inout) :: pairs
-    logical, intent(in), optional :: kernel_values
+    logical, intent(in), optional :: kernel_values, w_needed
     real(dp) :: kappa
     integer :: with_kernel
+    logical :: values
 
     kappa = kernel_support(settings%kernel)
     select case (settings%method)
@@ -122,7 +124,10 @@ contains
       if (present(kernel_values)) then
         if (.not. kernel_values) with_kernel = 0
       end if
-      call candidates_to_pairs(x, h, kappa, state%candidate_start, state%candidates, pairs, with_kernel, state%scratch)
+      values = .true.
+      if (present(w_needed)) values = w_needed
+      call candidates_to_pairs(x, h, kappa, state%candidate_start, state%candidates, pairs, with_kernel, &
+        state%scratch, values)
       return                 ! kernel values are computed with the pairs
     case default
       call find_pairs_direct(x, h, settings%kernel, pairs, kernel_values)

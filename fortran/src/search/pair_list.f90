@@ -5,7 +5,11 @@
 !> pairs, computed once per step by the search. The gradient is kept as one number per entry,
 !> grad_i W_ij = gradient_factor * (x_i - x_j) with gradient_factor = (dW/dr)/r: the sums need
 !> x_i - x_j anyway, and storing 8 bytes instead of 8 dim keeps the streamed pair data small.
+!> A run whose sums read no W (simulation:kernel_values_needed) asks the position code for the
+!> gradient factors alone: w then holds signalling NaNs (has_values false), so a sum that read
+!> it anyway would trap in the debug build and fail the finite-value check of a step.
 module pair_list
+  use, intrinsic :: ieee_arithmetic, only: ieee_value, ieee_signaling_nan
   use kinds, only: dp
   implicit none
   private
@@ -18,16 +22,20 @@ module pair_list
     integer, allocatable :: neighbour(:)  !< (n_entries)
     real(dp), allocatable :: w(:)         !< W(r_ij, h_ij)
     real(dp), allocatable :: gradient_factor(:)   !< (dW/dr)/r at r_ij, 0 for coincident particles
+    logical :: has_values = .true.        !< w holds W_ij (else signalling NaNs)
   end type pair_list_t
 
 contains
 
   !> Row starts from row lengths, and room for the entries (kept between steps, grown by 1/8
-  !> more than needed so that small changes of the pair count do not reallocate).
-  subroutine set_rows(pairs, counts, dim)
+  !> more than needed so that small changes of the pair count do not reallocate). With `values`
+  !> false the entries will get no W: w is filled with signalling NaNs once (see above).
+  subroutine set_rows(pairs, counts, dim, values)
     type(pair_list_t), intent(inout) :: pairs
     integer, intent(in) :: counts(:), dim
+    logical, intent(in), optional :: values
     integer :: i, n, capacity
+    logical :: with_values, fresh
 
     n = size(counts)
     pairs%n = n
@@ -43,10 +51,15 @@ contains
     if (allocated(pairs%neighbour)) then
       if (size(pairs%neighbour) < pairs%n_entries) deallocate (pairs%neighbour, pairs%w, pairs%gradient_factor)
     end if
-    if (.not. allocated(pairs%neighbour)) then
+    fresh = .not. allocated(pairs%neighbour)
+    if (fresh) then
       capacity = max(pairs%n_entries + pairs%n_entries / 8, 1)
       allocate (pairs%neighbour(capacity), pairs%w(capacity), pairs%gradient_factor(capacity))
     end if
+    with_values = .true.
+    if (present(values)) with_values = values
+    if (.not. with_values .and. (fresh .or. pairs%has_values)) pairs%w = ieee_value(1.0_dp, ieee_signaling_nan)
+    pairs%has_values = with_values
   end subroutine set_rows
 
   !> Double an integer buffer, keeping its contents (row buffers of the searches).

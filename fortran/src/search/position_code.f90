@@ -16,7 +16,7 @@ module position_code
   use parallel_config, only: parallel_light, parallel_pairs
   use pair_list, only: pair_list_t, grow, set_rows
   use sorting, only: insertion_sort, radix_sort
-  use kernel, only: pair_kernel_row
+  use kernel, only: pair_kernel_row, pair_gradient_row
   implicit none
   private
   public :: code_grid_t, thread_buffer_t, local_scratch_t, compute_codes, sort_codes, build_candidates, candidates_to_pairs
@@ -695,12 +695,13 @@ contains
   !> from the pair's upper entry. Counting and mirroring go by ranges of the receiving rows,
   !> one range a thread, each scanning in ascending order the rows that can reach it, so the
   !> list is the same for any thread count.
-  subroutine candidates_to_pairs(x, h, kappa, start, candidates, pairs, kernel_id, scratch)
+  subroutine candidates_to_pairs(x, h, kappa, start, candidates, pairs, kernel_id, scratch, values)
     real(dp), intent(in) :: x(:, :), h(:), kappa
     integer, intent(in) :: start(:), candidates(:)
     type(pair_list_t), intent(inout) :: pairs
     integer, intent(in) :: kernel_id   !< kernel for W_ij and its gradient; 0: the pairs alone
     type(local_scratch_t), intent(inout) :: scratch
+    logical, intent(in) :: values      !< W_ij too (else the gradient factors alone; pair_list)
     integer :: n, i, dim, longest, n_candidates
     logical :: uniform_h, with_kernel
 
@@ -717,15 +718,15 @@ contains
     end do
     call filter_rows(x, h, 0.5_dp * kappa, start, candidates, longest, uniform_h, with_kernel, scratch%kept, &
       scratch%distance2, scratch%upper, scratch%lower, scratch%spilled, scratch%row_max)
-    call set_rows(pairs, scratch%upper + scratch%spilled + scratch%lower, dim)
+    call set_rows(pairs, scratch%upper + scratch%spilled + scratch%lower, dim, values .and. with_kernel)
     if (with_kernel) then
       if (size(scratch%sources) < pairs%n_entries) then
         deallocate (scratch%sources)
         allocate (scratch%sources(pairs%n_entries + pairs%n_entries / 8))
       end if
     end if
-    call fill_rows(h, dim, start, kernel_id, uniform_h, with_kernel, scratch%kept, scratch%distance2, scratch%upper, &
-      scratch%lower, scratch%spilled, scratch%row_max, scratch%sources, pairs)
+    call fill_rows(h, dim, start, kernel_id, uniform_h, with_kernel, values, scratch%kept, scratch%distance2, &
+      scratch%upper, scratch%lower, scratch%spilled, scratch%row_max, scratch%sources, pairs)
   end subroutine candidates_to_pairs
 
   !> The filtering pass of candidates_to_pairs: each row's candidates inside the support, packed
@@ -839,11 +840,11 @@ contains
 
   !> The copy and mirror passes of candidates_to_pairs (see there), into the pair list whose
   !> rows set_rows has laid out.
-  subroutine fill_rows(h, dim, start, kernel_id, uniform_h, with_kernel, kept, distance2, upper, lower, spilled, &
-      row_max, sources, pairs)
+  subroutine fill_rows(h, dim, start, kernel_id, uniform_h, with_kernel, values, kept, distance2, upper, lower, &
+      spilled, row_max, sources, pairs)
     real(dp), intent(in) :: h(:)
     integer, intent(in) :: dim, start(:), kernel_id, kept(:), upper(:), row_max(:)
-    logical, intent(in) :: uniform_h, with_kernel
+    logical, intent(in) :: uniform_h, with_kernel, values
     real(dp), intent(in) :: distance2(:)
     integer, intent(inout) :: lower(:), spilled(:), sources(:)
     type(pair_list_t), intent(inout) :: pairs
@@ -855,7 +856,8 @@ contains
     ! pairs of earlier threads' rows that fall in this range. Row j's lower part thus holds i
     ! in ascending order whatever the thread count.
     !$omp parallel default(none) shared(h, start, pairs, n, dim, kernel_id, kept, distance2, upper, lower, spilled, &
-    !$omp row_max, sources, with_kernel, uniform_h) private(i, j, k, first, row_first, row_last, scan_first, target) &
+    !$omp row_max, sources, with_kernel, uniform_h, values) private(i, j, k, first, row_first, row_last, scan_first, &
+    !$omp target) &
     !$omp if(n >= parallel_pairs)
     call thread_rows(n, row_first, row_last)
     do i = row_first, row_last
@@ -866,7 +868,6 @@ contains
       first = pairs%start(i + 1) - upper(i)
       pairs%neighbour(first:first + upper(i) - 1) = kept(start(i):start(i) + upper(i) - 1)
       if (with_kernel) then
-        pairs%w(first:first + upper(i) - 1) = distance2(start(i):start(i) + upper(i) - 1)
         if (uniform_h) then
           pairs%gradient_factor(first:first + upper(i) - 1) = h(i)
         else
@@ -874,8 +875,14 @@ contains
             pairs%gradient_factor(k) = 0.5_dp * (h(i) + h(pairs%neighbour(k)))
           end do
         end if
-        call pair_kernel_row(kernel_id, dim, pairs%w(first:first + upper(i) - 1), &
-          pairs%gradient_factor(first:first + upper(i) - 1))
+        if (values) then
+          pairs%w(first:first + upper(i) - 1) = distance2(start(i):start(i) + upper(i) - 1)
+          call pair_kernel_row(kernel_id, dim, pairs%w(first:first + upper(i) - 1), &
+            pairs%gradient_factor(first:first + upper(i) - 1))
+        else
+          call pair_gradient_row(kernel_id, dim, distance2(start(i):start(i) + upper(i) - 1), &
+            pairs%gradient_factor(first:first + upper(i) - 1))
+        end if
       end if
       call mirror_row(i, first, first + upper(i) - 1, row_first, row_last, with_kernel, lower, pairs%neighbour, &
         sources)
@@ -890,12 +897,20 @@ contains
       ! The lower parts' kernel values, gathered row by row from their pairs' upper entries:
       ! scattered stores of three arrays in the mirror cost more than these loads.
       !$omp barrier
-      do j = row_first, row_last
-        do target = pairs%start(j), pairs%start(j + 1) - upper(j) - 1
-          pairs%w(target) = pairs%w(sources(target))
-          pairs%gradient_factor(target) = pairs%gradient_factor(sources(target))
+      if (values) then
+        do j = row_first, row_last
+          do target = pairs%start(j), pairs%start(j + 1) - upper(j) - 1
+            pairs%w(target) = pairs%w(sources(target))
+            pairs%gradient_factor(target) = pairs%gradient_factor(sources(target))
+          end do
         end do
-      end do
+      else
+        do j = row_first, row_last
+          do target = pairs%start(j), pairs%start(j + 1) - upper(j) - 1
+            pairs%gradient_factor(target) = pairs%gradient_factor(sources(target))
+          end do
+        end do
+      end if
     end if
     !$omp end parallel
   end subroutine fill_rows

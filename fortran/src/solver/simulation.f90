@@ -6,7 +6,7 @@ module simulation
   use errors, only: error_t, fatal_error, status_run_failure, status_case_error
   use strings, only: to_text
   use case_type, only: case_t, density_summation, density_continuity, formulation_total_lagrangian, &
-    correction_quadratic
+    correction_quadratic, correction_none
   use case_reader, only: read_case
   use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual, true_density
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
@@ -15,7 +15,7 @@ module simulation
   use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
   use density, only: summation_density, continuity_rate, shepard_density
   use material_models, only: update_material_state, stress_rates, return_mapping
-  use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress
+  use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, plain_pairs
   use total_lagrangian, only: reference_state_t, reference_init, reference_rates
   use mirror_walls, only: wall_pairs_t, build_wall_pairs, reflect_escapers
   use stress_tensor, only: von_mises_stress
@@ -121,8 +121,23 @@ contains
     call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
       sim%order, reorder)
     if (reorder) call reorder_particles(sim%p, sim%order)
-    call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs)
+    call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs, &
+      w_needed=kernel_values_needed(sim))
   end subroutine find_neighbours
+
+  !> Whether any sum of this run reads the pairs' kernel values W_ij (not only their gradients):
+  !> summation density and the Shepard filter, wall particles' state, artificial stress,
+  !> gradient corrections, XSPH, the total-Lagrangian form. A Taylor bar needs none of them, and
+  !> the position code then skips W (a step 3-4 % cheaper; pair_list says what guards the rest).
+  logical function kernel_values_needed(sim) result(needed)
+    type(simulation_t), intent(in) :: sim
+
+    associate (sph => sim%case%sph)
+      needed = sph%density == density_summation .or. sph%density_filter_interval > 0 .or. sim%p%has_walls .or. &
+        size(sim%p%artificial, 2) > 0 .or. sph%gradient_correction /= correction_none .or. &
+        sph%xsph_epsilon > 0.0_dp .or. sph%formulation == formulation_total_lagrangian
+    end associate
+  end function kernel_values_needed
 
   !> The rates of formulation = 'total_lagrangian': the first call searches the neighbours
   !> once and takes the positions as the reference; every call then evaluates F, the stress and
@@ -156,7 +171,7 @@ contains
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
     integer(i8) :: t0
-    logical :: continuity
+    logical :: continuity, fused
     character(len=:), allocatable :: report
 
     if (sim%synchronised) return
@@ -199,15 +214,24 @@ contains
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
     call update_wall_state(sim%pairs, sim%case%run%gravity, sim%p)
+    ! Solids on plain pairs (plain_pairs: Cartesian, no correction, no wall particles) sum the
+    ! velocity gradient in the momentum sweep over the pairs, which reads the same pair data: the
+    ! stress it uses is that of t_n either way (the rates change it only in the kick). The forces
+    ! phase then holds the gradient's pair sums.
+    fused = sim%p%strength .and. plain_pairs(sim%p)
     if (sim%p%strength) then
-      call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, continuity, sim%p)
-      call stress_rates(sim%case%materials, sim%p)
       if (size(sim%p%artificial, 2) > 0) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
+      if (.not. fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
+        continuity, .false., sim%p)
     end if
     call add_time(sim, phase_stress, t0)
     call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%sph, sim%case%sph%kernel, &
-      sim%case%run%gravity, sim%p)
+      sim%case%run%gravity, fused, sim%p)
     call add_time(sim, phase_forces, t0)
+    if (fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, continuity, &
+      .true., sim%p)
+    if (sim%p%strength) call stress_rates(sim%case%materials, sim%p)
+    call add_time(sim, phase_stress, t0)
     end if
     report = find_non_finite(sim%p)
     if (len(report) > 0) then
