@@ -3,10 +3,11 @@
 
     python bench/die_fill.py [--spacing 0.5e-3] [--workers 2] [--parts simple,stepped] [--out bench/results]
 
-Part `simple`: the simple die (5 mm x 38 mm) at shoe speeds 150-350 mm/s for both readings of
-the thesis's Drucker-Prager constants (k times the pressure, k times I1; cases/make_die_fill.py),
-fill ratio against Wu & Cocks's delta = min(1, (167.6 / v)^1.2): die_fill_ratio.png (the
-thesis's Figure 4). Part `stepped`: the stepped die at 200 mm/s, wide-to-narrow (WN) and
+Part `simple`: the simple die (5 mm x 38 mm) at shoe speeds 150-350 mm/s for the three readings
+of the thesis's Drucker-Prager constants (k times the pressure, k times I1, q = d + k p;
+cases/make_die_fill.py READINGS), and a sensitivity run of the friction coefficient between them
+at 200-300 mm/s; fill ratio against Wu & Cocks's delta = min(1, (167.6 / v)^1.2):
+die_fill_ratio.png (the thesis's Figure 4). Part `stepped`: the stepped die at 200 mm/s, wide-to-narrow (WN) and
 narrow-to-wide (NW): the sections' densities over the mean beside the thesis's simulated and
 Wu & Cocks's measured ones (thesis Table 1), a density map (its Figure 8) and flow snapshots
 (its Figure 6): die_fill_stepped_density.png, die_fill_stepped_flow.png. All numbers go to
@@ -29,7 +30,12 @@ sys.path.insert(0, str(HERE.parent / "cases"))
 import make_die_fill  # noqa: E402
 
 SPEEDS = (0.15, 0.2, 0.25, 0.3, 0.35)
-READINGS = ("p", "I1")
+READINGS = ("p", "I1", "q")
+#: not readings: the friction coefficient alpha of f = sqrt(J2) + alpha I1 - d between the
+#: readings q (0.129) and p (0.223), at the three speeds of the issue's check, to show how the
+#: fill ratio's slope over speed depends on the strength
+SENSITIVITY_ALPHAS, SENSITIVITY_SPEEDS = (0.17,), (0.2, 0.25, 0.3)
+LABELS = {"p": "k p (alpha = k/3)", "I1": "k I1 (alpha = k)", "q": "q = d + k p (alpha = k/(3 sqrt 3))"}
 CRITICAL_SPEED = 0.1676     # m/s, Wu & Cocks's best fit (thesis Eq. 5)
 #: thesis Table 1: density over the mean, (simulated, measured) for each direction
 TABLE1 = {
@@ -70,13 +76,17 @@ def run_case(text, out, log):
     return time.perf_counter() - start
 
 
-def simple_part(folder, spacing, workers, speeds, readings):
+def simple_part(folder, spacing, workers, speeds, readings, alphas=(), alpha_speeds=()):
+    """Fill ratios of the readings at `speeds` and of the sensitivity alphas at `alpha_speeds`
+    (rows labelled 'alpha=...')."""
+    variants = [(reading, {"reading": reading}, speeds) for reading in readings]
+    variants += [(f"alpha={alpha:g}", {"alpha": alpha}, alpha_speeds) for alpha in alphas]
     jobs = []
-    for reading in readings:
-        for speed in speeds:
-            tag = f"simple_{reading}_{speed * 1e3:.0f}_{spacing * 1e6:.0f}um"
-            text = make_die_fill.case_text(speed=speed, spacing=spacing, reading=reading, name=tag)
-            jobs.append((reading, speed, text, folder / f"{tag}.h5", folder / f"{tag}.log"))
+    for label, options, at in variants:
+        for speed in at:
+            tag = f"simple_{label.replace('=', '')}_{speed * 1e3:.0f}_{spacing * 1e6:.0f}um"
+            text = make_die_fill.case_text(speed=speed, spacing=spacing, name=tag, **options)
+            jobs.append((label, speed, text, folder / f"{tag}.h5", folder / f"{tag}.log"))
     with ThreadPoolExecutor(max_workers=workers) as pool:
         seconds = list(pool.map(lambda job: run_case(*job[2:]), jobs))
     rows = []
@@ -115,16 +125,18 @@ def plot_fill(rows, image):
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     v = np.linspace(0.1, 0.4, 200)
     ax.plot(v * 1e3, [reference_fill(s) for s in v], "k-", label="Wu & Cocks: (167.6 / v)$^{1.2}$")
-    for reading, marker in zip(READINGS, "os"):
+    labels = list(dict.fromkeys(r["reading"] for r in rows))
+    for reading, marker in zip(labels, "os^vD"):
         mine = [r for r in rows if r["reading"] == reading]
-        if mine:
-            label = "k p (alpha = k/3)" if reading == "p" else "k I1 (alpha = k)"
-            ax.plot([r["speed"] * 1e3 for r in mine], [r["delta"] for r in mine], marker + "--", label=f"SPH, {label}")
+        label = LABELS.get(reading, reading + ", d (sensitivity, not a reading)")
+        ax.plot([r["speed"] * 1e3 for r in mine], [r["delta"] for r in mine], marker + "--", label=f"SPH, {label}")
+    ax.fill_between(v * 1e3, [0.9 * reference_fill(s) for s in v], [1.1 * reference_fill(s) for s in v],
+                    color="0.85", zorder=0, label="reference +/- 10 % (issue 7)")
     ax.set_xlabel("shoe speed (mm/s)")
     ax.set_ylabel("fill ratio")
     ax.set_ylim(0.0, 1.1)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8, loc="lower left")
     ax.set_title("Simple die 5 x 38 mm (thesis Paper B, Figure 4)")
     fig.tight_layout()
     fig.savefig(image, dpi=120)
@@ -193,10 +205,11 @@ def main():
     data = json.loads(json_path.read_text()) if json_path.exists() else {}
     data.update({"spacing": args.spacing, "critical_speed": CRITICAL_SPEED})
     if "simple" in parts:
-        data["simple"] = simple_part(folder, args.spacing, args.workers, SPEEDS, READINGS)
+        data["simple"] = simple_part(folder, args.spacing, args.workers, SPEEDS, READINGS, SENSITIVITY_ALPHAS,
+                                     SENSITIVITY_SPEEDS)
         plot_fill(data["simple"], args.out / "die_fill_ratio.png")
         for r in data["simple"]:
-            print(f"simple {r['reading']:>2} {r['speed'] * 1e3:4.0f} mm/s: fill {r['delta']:.3f} "
+            print(f"simple {r['reading']:>10} {r['speed'] * 1e3:4.0f} mm/s: fill {r['delta']:.3f} "
                   f"(reference {r['reference']:.3f}, {100 * r['relative_error']:+.1f} %), {r['wall_s']:.0f} s")
     if "stepped" in parts:
         data["stepped"] = stepped_part(folder, args.spacing, args.workers)

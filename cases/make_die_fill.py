@@ -23,7 +23,8 @@ die floor owns its bottom corners.
 The thesis gives the Drucker-Prager surface as (d, k) = (10 Pa, 0.67) without saying whether k
 multiplies the pressure or I1 (VALIDATION.md sect. 8). `--reading p`: sqrt(J2) = d + k p,
 so alpha = k / 3 in f = sqrt(J2) + alpha I1 - k_dp (tension positive); `--reading I1`:
-sqrt(J2) = d - k I1, alpha = k. The cohesion term is d in both.
+sqrt(J2) = d - k I1, alpha = k; the cohesion term is d in both. `--reading q`: q = sqrt(3 J2) =
+d + k p, alpha = k / (3 sqrt 3), k_dp = d / sqrt 3 (READINGS).
 
 State (issue 7). The case runs to the end with summation density (default) and, checked at 1 mm,
 with continuity density; the powder flows into the die, stays on its floor and settles (at
@@ -42,33 +43,37 @@ grain landing on the die floor can carry a pressure its density does not show (1
 particle at 2600 kg/m3, eps_v 0.08 from the floor pairs, 4.4 kPa, fired up at 1.8 m/s).
 
 Fill ratio delta = filled height / die height after settling (`fill_ratio`), summation
-density, against Wu & Cocks's delta = (167.6 / v)^1.2:
+density, 0.5 mm, against Wu & Cocks's delta = min(1, (167.6 / v)^1.2) (`python bench/die_fill.py`,
+session 9; p and I1 the same to the digits as in session 7):
 
-    v (mm/s)   reference   reading p, 0.5 mm   reading I1, 0.5 mm   p, 1 mm   I1, 1 mm   p, 0.35 mm
-    200        0.809       0.845 (+4 %)        0.788 (-3 %)         0.721     0.608      -
-    250        0.619       0.510 (-18 %)       0.496 (-20 %)        0.458     0.430      0.578 (-7 %)
-    300        0.497       0.352 (-29 %)       0.358 (-28 %)        0.358     0.412      0.405 (-19 %)
+    v (mm/s)   reference   reading p        reading I1       reading q        alpha = 0.17, d
+    150        1.000       0.997 (-0.3 %)   0.979 (-2.1 %)   0.996 (-0.4 %)   -
+    200        0.809       0.845 (+4.5 %)   0.791 (-2.3 %)   0.998 (+23 %)    0.990 (+22 %)
+    250        0.619       0.509 (-18 %)    0.473 (-24 %)    0.867 (+40 %)    0.657 (+6.1 %)
+    300        0.497       0.353 (-29 %)    0.365 (-27 %)    0.623 (+25 %)    0.472 (-5.1 %)
+    350        0.413       0.329 (-20 %)    0.302 (-27 %)    0.471 (+14 %)    -
 
-(1 mm is five particles across the die; at 1 mm, 200 mm/s, continuity density gives 0.765. The
-table is session 6's; `python bench/die_fill.py` reran 0.5 mm in session 7 at 150 / 200 / 250 /
-300 / 350 mm/s: reading p 0.997 / 0.845 / 0.509 / 0.353 / 0.329, reading I1 0.979 / 0.791 /
-0.473 / 0.365 / 0.302, against 1.000 / 0.809 / 0.619 / 0.497 / 0.413. At 0.25 mm (reading p, 13833
-particles, about 20 min a run on one thread with the machine shared): 250 mm/s 0.578 (-6.6 %), 300 mm/s 0.398 (-19.9 %),
-the same as at 0.35 mm: converged there, so the shortfall at 300 mm/s is the model's. Without
-artificial stress 250 mm/s at 0.5 mm gives 0.504, with it 0.509: not the cause. In the 0.5 mm
-runs the powder over the die bridges the opening as one layer, pushed along by the shoe's rear
-wall, and the die fills through a stream one or two particles wide along its far wall.)
-At 0.5 mm neither reading meets issue 7's 10 % at 250 and 300 mm/s, and they differ little:
-the fill ratio falls about as v^-2 between 200 and 300 mm/s (p v^-2.2, I1 v^-1.9) against
-the experiments' v^-1.2. It is not converged in the spacing, though: at 250 mm/s (reading p)
-1 mm gives 0.458 (-26 %), 0.5 mm 0.510 (-18 %), 0.35 mm 0.578 (-7 %; 5301 powder particles,
-9 min on one thread), at 300 mm/s 0.358, 0.352, 0.405 (-19 %), and 200 mm/s moved from 0.721
-to 0.845 between 1 and 0.5 mm. The
-thesis's 21042 nodes are about 0.2 mm if they are the powder's; the readings can only be judged
-at such spacings (a 0.35 mm sweep of all three speeds takes about half an hour). At 0.35 mm one
-particle leaving the die floor at 0.09 s flew up at 1.3 m/s (faster than free fall from the
-shoe, 1.02 m/s; not traced at this spacing, at 1 mm such an event was the eps_v/density
-mismatch above).
+(reading q: q = sqrt(3 J2) = d + k p, see READINGS; alpha = 0.17 is not a reading but a
+friction coefficient between q's 0.129 and p's 0.223, run to see how the curve moves.) No
+reading meets issue 7's 10 % at 200, 250 and 300 mm/s, and no constant friction coefficient
+can: meeting it needs delta(200) / delta(300) <= 0.890 / 0.447 = 1.99 (the reference's ratio
+is 1.63), and every run gives more, 2.1-2.4 where 200 mm/s is not full (p 2.39, I1 2.17,
+alpha 0.17 2.10; q fills the die at 200 mm/s and is 25 % high at 300). A weaker powder shifts
+the curve up but not its slope: the fill ratio falls as v^-1.8 to v^-2.2 between 200 and 300
+mm/s (p 2.15, I1 1.91, alpha 0.17 1.83), against the experiments' v^-1.2. The slope is that of powder falling through the opening
+as it passes over it at the shoe's speed: a layer unsupported for a time x / v at a distance x
+past the die's edge has fallen g (x / v)^2 / 2, so a die filled by gravity alone from powder
+moving with the shoe fills as v^-2 (an unstrained column falling freely would give 0.97 / 0.62
+/ 0.43 at 200 / 250 / 300 mm/s; the overburden can push a weak powder faster, as reading q
+does). In the runs the powder over the die bridges the opening as one layer, pushed along by
+the shoe's rear wall, and the die fills through a stream one or two particles wide along its
+far wall; the experiments' nose flow does not appear. Table friction 0 instead of 0.15 (500 /
+348 at 250 / 300 mm/s, `table_friction`) and artificial stress off (250 mm/s: 0.504) change
+little. Resolution (reading p): 250 mm/s 0.46 / 0.51 / 0.58 / 0.578 and 300 mm/s 0.36 / 0.35 /
+0.405 / 0.398 at 1 / 0.5 / 0.35 / 0.25 mm (0.25 mm: 13833 particles, about 20 min a run on one
+thread), converged by 0.35 mm; at 1 mm, 200 mm/s gives 0.721 (continuity density 0.765). The
+thesis's (d, k) come from an inverse fit to its own code at these three speeds (Paper B), and
+they do not carry over to this one.
 
 Stepped die (200 mm/s, reading p, summation density): the section densities over the mean of
 the whole die (`section_densities`: a section's mass over its particles' volume m / rho) against
@@ -101,6 +106,13 @@ BLOCK_WIDTH, BLOCK_HEIGHT, NARROW, WIDE = 14.0e-3, 11.0e-3, 3.0e-3, 6.0e-3
 STEPPED_POWDER_HEIGHT = 12.0e-3
 DENSITY, BULK, SHEAR = 3150.0, 54_700.0, 28_200.0
 THESIS_D, THESIS_K = 10.0, 0.67
+#: The readings of the thesis's f(I1, J2) = 0 with (d, k): (alpha, k_dp) of the solver's
+#: f = sqrt(J2) + alpha I1 - k_dp (tension positive). 'p': sqrt(J2) = d + k p; 'I1':
+#: sqrt(J2) = d - k I1; 'q': q = sqrt(3 J2) = d + k p, the p-q form of powder mechanics (friction
+#: angle atan k = 33.8 deg in the p-q plane), which is not what the thesis's formula says (it has
+#: sqrt(J2)) but is how such (d, k) are often meant.
+READINGS = {"p": (THESIS_K / 3.0, THESIS_D), "I1": (THESIS_K, THESIS_D),
+            "q": (THESIS_K / (3.0 * 3.0**0.5), THESIS_D / 3.0**0.5)}
 FRICTION = 0.15
 LAYERS = 3
 # below 80 % of the fill density a particle has lost its contacts: a loose stream in free fall
@@ -137,10 +149,14 @@ def particles_group(comment, **entries):
     return "\n".join(lines + ["/"])
 
 
-def powder_header(name, t_end, output_interval, density="summation", reading="p"):
+def powder_header(name, t_end, output_interval, density="summation", reading="p", alpha=None):
     """The &run, &sph and &material groups of a die-filling case: plane strain under gravity,
-    the thesis's kernel and h = 1.05 spacing, the Distaloy AE powder in the chosen reading."""
-    alpha = {"p": THESIS_K / 3.0, "I1": THESIS_K}[reading]
+    the thesis's kernel and h = 1.05 spacing, the Distaloy AE powder in the chosen reading
+    (or, for a sensitivity study, the friction coefficient `alpha` with the cohesion d)."""
+    if alpha is None:
+        alpha, cohesion = READINGS[reading]
+    else:
+        cohesion = THESIS_D
     return f"""&run
   name = '{name}'
   dimension = 2
@@ -166,35 +182,36 @@ def powder_header(name, t_end, output_interval, density="summation", reading="p"
   bulk_modulus = {BULK!r}
   shear_modulus = {SHEAR!r}
   dp_alpha = {alpha!r}
-  dp_k = {THESIS_D!r}
+  dp_k = {cohesion!r}
   separation_density = {SEPARATION * DENSITY!r}
 /
 """
 
 
-def die_walls(spacing, width, depth, table_from, table_to, block=None, friction=FRICTION):
+def die_walls(spacing, width, depth, table_from, table_to, block=None, friction=FRICTION,
+              table_friction=FRICTION):
     """Wall groups of a die cut into the table top y = 0: cavity 0 <= x <= width, -depth <= y <= 0,
     tables from x = table_from to the die and from the die to table_to, and optionally a block
     (x0, x1, height) standing on the die floor. Convex corners (the die's top edges, the block's
     top edges) are corner blocks; the die floor owns its concave corners."""
     wall = LAYERS * spacing
 
-    def solid(comment, lower, upper, normal, corner=None):
+    def solid(comment, lower, upper, normal, corner=None, mu=friction):
         entries = dict(shape="rectangle", x_min=lower, x_max=upper, spacing=spacing, density=DENSITY,
                        wall=True, wall_normal=normal)
         if corner is not None:
             entries["corner_normal"] = corner
-        entries["friction"] = friction
+        entries["friction"] = mu
         return particles_group(comment, **entries)
 
     up, left, right = [0.0, 1.0], [-1.0, 0.0], [1.0, 0.0]
     groups = [
-        solid("table left of the die", [table_from, -wall], [-wall, 0.0], up),
+        solid("table left of the die", [table_from, -wall], [-wall, 0.0], up, mu=table_friction),
         # the die's top edges are convex corners between the die wall and the table top: powder
         # beside either face sees that face, powder beyond both sees the edge
         solid("die, top left corner", [-wall, -wall], [0.0, 0.0], right, up),
         solid("die, top right corner", [width, -wall], [width + wall, 0.0], left, up),
-        solid("table right of the die", [width + wall, -wall], [table_to, 0.0], up),
+        solid("table right of the die", [width + wall, -wall], [table_to, 0.0], up, mu=table_friction),
         solid("die, left wall", [-wall, -depth], [0.0, -wall], right),
         solid("die, right wall", [width, -depth], [width + wall, -wall], left),
         solid("die floor (owns the corners)", [-wall, -depth - wall], [width + wall, -depth], up),
@@ -215,7 +232,7 @@ def die_walls(spacing, width, depth, table_from, table_to, block=None, friction=
 
 
 def case_text(speed=0.2, spacing=0.5e-3, reading="p", settle=0.15, name=None, density="summation",
-              die="simple", direction="WN"):
+              die="simple", direction="WN", table_friction=FRICTION, alpha=None):
     """The case file of a die filled from a moving shoe: `die` 'simple' (5 mm x 38 mm) or
     'stepped' (23 mm x 23 mm with the inner block; `direction` 'WN' or 'NW')."""
     if die == "simple":
@@ -243,7 +260,8 @@ def case_text(speed=0.2, spacing=0.5e-3, reading="p", settle=0.15, name=None, de
     groups = [particles_group("powder in the shoe", shape="rectangle", x_min=[rear_start, 0.0],
                               x_max=[rear_start + SHOE_LENGTH, powder], spacing=spacing, density=DENSITY,
                               velocity=v)]
-    groups += die_walls(spacing, width, depth, rear_start - 2.0 * wall, table_reach, block)
+    groups += die_walls(spacing, width, depth, rear_start - 2.0 * wall, table_reach, block,
+                        table_friction=table_friction)
     groups += [
         particles_group("shoe, rear wall (moving)", shape="rectangle", x_min=[rear_start - wall, 0.0],
                         x_max=[rear_start, SHOE_WALL_HEIGHT], spacing=spacing, density=DENSITY, wall=True,
@@ -252,17 +270,27 @@ def case_text(speed=0.2, spacing=0.5e-3, reading="p", settle=0.15, name=None, de
                         x_max=[rear_start + SHOE_LENGTH + wall, SHOE_WALL_HEIGHT], spacing=spacing,
                         density=DENSITY, wall=True, wall_normal=[-1.0, 0.0], friction=FRICTION, velocity=v),
     ]
+    friction_line = ("Wall friction 0.15 on the die, the table and the shoe" if table_friction == FRICTION else
+                     f"Wall friction 0.15 on the die and the shoe, {table_friction:g} on the table")
     options = f"--die {die}" + (f" --direction {direction}" if die == "stepped" else "")
     header = f"""! Metal powder die filling (thesis Paper B; Wu & Cocks; ../shared/VALIDATION.md sect. 8).
 ! Written by cases/make_die_fill.py {options} --speed {speed} --spacing {spacing} --reading {reading}.
 ! Plane strain, vacuum. {die_line}.
 ! A shoe 60 mm long with {powder * 1e3:g} mm of powder (3150 kg/m3) slides over it at {speed * 1e3:g} mm/s until its
-! rear wall has passed, then the die settles for {settle} s. Wall friction 0.15 on the die, the table and the shoe.
+! rear wall has passed, then the die settles for {settle} s. {friction_line}.
 ! Powder: G = 28 200 Pa, K = 54 700 Pa, Drucker-Prager from the thesis's (d, k) = (10 Pa, 0.67)
-! read as sqrt(J2) = d + k {'p (alpha = k/3)' if reading == 'p' else '(-I1) (alpha = k)'}; h = 1.05 x spacing as the thesis.
+! {reading_line(reading, alpha)}; h = 1.05 x spacing as the thesis.
 ! Measure a finished run: python cases/make_die_fill.py {options} --measure OUT.h5
 """
-    return header + powder_header(name, t_end, t_end / 40.0, density, reading) + "\n".join(groups) + "\n"
+    return header + powder_header(name, t_end, t_end / 40.0, density, reading, alpha) + "\n".join(groups) + "\n"
+
+
+def reading_line(reading, alpha=None):
+    """How the case reads the thesis's (d, k), for its header."""
+    if alpha is not None:
+        return f"not a reading: sensitivity run with alpha = {alpha:g} and the cohesion d"
+    return {"p": "read as sqrt(J2) = d + k p (alpha = k/3)", "I1": "read as sqrt(J2) = d + k (-I1) (alpha = k)",
+            "q": "read as q = sqrt(3 J2) = d + k p (alpha = k/(3 sqrt 3), k_dp = d/sqrt 3)"}[reading]
 
 
 def fill_ratio(path, frame=-1):
@@ -339,7 +367,8 @@ def main():
                         help="stepped die: the shoe passes the wide section first (WN) or the narrow (NW)")
     parser.add_argument("--speed", type=float, default=0.2, help="shoe speed, m/s (default 0.2)")
     parser.add_argument("--spacing", type=float, default=0.5e-3, help="particle spacing, m (default 0.5e-3)")
-    parser.add_argument("--reading", choices=["p", "I1"], default="p", help="what the thesis's k multiplies")
+    parser.add_argument("--reading", choices=sorted(READINGS), default="p",
+                        help="how the thesis's (d, k) are read (default p; see READINGS)")
     parser.add_argument("--density", choices=["summation", "continuity"], default="summation",
                         help="density form (default summation)")
     parser.add_argument("--settle", type=float, default=0.15,
