@@ -71,7 +71,10 @@ far wall; the experiments' nose flow does not appear. Table friction 0 instead o
 348 at 250 / 300 mm/s, `table_friction`) and artificial stress off (250 mm/s: 0.504) change
 little. Resolution (reading p): 250 mm/s 0.46 / 0.51 / 0.58 / 0.578 and 300 mm/s 0.36 / 0.35 /
 0.405 / 0.398 at 1 / 0.5 / 0.35 / 0.25 mm (0.25 mm: 13833 particles, about 20 min a run on one
-thread), converged by 0.35 mm; at 1 mm, 200 mm/s gives 0.721 (continuity density 0.765). The
+thread), converged by 0.35 mm; 200 mm/s 0.721 / 0.845 / 0.903 at 1 / 0.5 / 0.35 mm (continuity
+density at 1 mm: 0.765). So at 0.35 mm reading p is +12 / -7 / -19 % at 200 / 250 / 300 mm/s,
+delta(200) / delta(300) = 2.23; alpha 0.17 at 0.35 mm and 300 mm/s gives 0.493 (-0.8 %), its
+200 mm/s already full at 0.5 mm (session 9 runs, one thread, 9-10 min each). The
 thesis's (d, k) come from an inverse fit to its own code at these three speeds (Paper B), and
 they do not carry over to this one.
 
