@@ -56,17 +56,18 @@ def sphsim():
 
 
 def run_case(text, out, log):
-    """Run one case unless a completed result is there; the run's wall time (s)."""
+    """Run one case unless a completed result of the same case text is there; the run's wall
+    time (s)."""
     from pysph_fortran import Results
 
-    if out.exists():
+    case = out.with_suffix(".nml")
+    if out.exists() and case.exists() and case.read_text() == text:
         try:
             with Results(out) as done:
                 if done.status == "completed":
                     return float(done.run_info.get("wall_total", 0.0))
         except (OSError, KeyError):
             pass
-    case = out.with_suffix(".nml")
     case.write_text(text)
     env = dict(os.environ, OMP_NUM_THREADS="1")
     start = time.perf_counter()

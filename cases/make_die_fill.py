@@ -15,8 +15,9 @@ friction 0.15. The die's top edges and the block's top edges are convex corner b
 die floor owns its bottom corners.
 
     python cases/make_die_fill.py [--die simple|stepped] [--direction WN|NW] [--speed 0.2]
-                                  [--spacing 0.5e-3] [--reading p] [--density summation]
-                                  [--settle 0.15] [--out FILE]
+                                  [--spacing 0.5e-3] [--reading p|I1|q] [--alpha A]
+                                  [--table-friction 0.15] [--density summation] [--settle 0.15]
+                                  [--out FILE]
     python cases/make_die_fill.py --measure OUT.h5                  # simple die: fill ratios
     python cases/make_die_fill.py --die stepped --direction WN --measure OUT.h5   # section densities
 
@@ -55,20 +56,24 @@ session 9; p and I1 the same to the digits as in session 7):
 
 (reading q: q = sqrt(3 J2) = d + k p, see READINGS; alpha = 0.17 is not a reading but a
 friction coefficient between q's 0.129 and p's 0.223, run to see how the curve moves.) No
-reading meets issue 7's 10 % at 200, 250 and 300 mm/s, and no constant friction coefficient
-can: meeting it needs delta(200) / delta(300) <= 0.890 / 0.447 = 1.99 (the reference's ratio
-is 1.63), and every run gives more, 2.1-2.4 where 200 mm/s is not full (p 2.39, I1 2.17,
-alpha 0.17 2.10; q fills the die at 200 mm/s and is 25 % high at 300). A weaker powder shifts
-the curve up but not its slope: the fill ratio falls as v^-1.8 to v^-2.2 between 200 and 300
-mm/s (p 2.15, I1 1.91, alpha 0.17 1.83), against the experiments' v^-1.2. The slope is that of powder falling through the opening
-as it passes over it at the shoe's speed: a layer unsupported for a time x / v at a distance x
-past the die's edge has fallen g (x / v)^2 / 2, so a die filled by gravity alone from powder
-moving with the shoe fills as v^-2 (an unstrained column falling freely would give 0.97 / 0.62
-/ 0.43 at 200 / 250 / 300 mm/s; the overburden can push a weak powder faster, as reading q
-does). In the runs the powder over the die bridges the opening as one layer, pushed along by
-the shoe's rear wall, and the die fills through a stream one or two particles wide along its
-far wall; the experiments' nose flow does not appear. Table friction 0 instead of 0.15 (500 /
-348 at 250 / 300 mm/s, `table_friction`) and artificial stress off (250 mm/s: 0.504) change
+reading meets issue 7's 10 % at 200, 250 and 300 mm/s. Nor, on this evidence, does any constant
+friction coefficient with the thesis's d: interpolating between alpha = 0.17 and p's 0.223,
+10 % at 200 mm/s (delta <= 0.890) needs alpha >= 0.207 and 10 % at 300 mm/s (delta >= 0.447)
+needs alpha <= 0.181. Put another way, meeting both needs delta(200) / delta(300) <= 0.890 /
+0.447 = 1.99 (the reference's ratio is 1.63), and the runs give 2.1-2.4 (p 2.39, I1 2.16, alpha
+0.17 2.10; q, weaker still, fills the die at 200 mm/s and is 25 % high at 300). A weaker powder
+shifts the curve up but not its slope: the fill ratio falls as v^-1.8 to v^-2.2 between 200 and
+300 mm/s (p 2.15, I1 1.90, alpha 0.17 1.83), against the experiments' v^-1.2. That slope is the
+one of powder falling through the opening as it passes over it at the shoe's speed: a layer
+unsupported for a time x / v at a distance x past the die's edge falls at g x / v, which takes
+g W^2 / (2 v) of area per second through a die W wide while the shoe's L of powder passes, L /
+v, so gravity alone fills a die D deep to g W L / (2 v^2 D) (W = 5 mm, L = 60 mm, D = 38 mm:
+0.97 / 0.62 / 0.43 at 200 / 250 / 300 mm/s for an unstrained column falling freely; the
+overburden can push a weak powder faster, as reading q does). In the runs the powder over the
+die bridges the opening as one layer, pushed along by the shoe's rear wall, and the die fills
+through a stream one or two particles wide along its far wall; the experiments' nose flow does
+not appear. Table friction 0 instead of 0.15 (`--table-friction 0`: 0.500 / 0.348 at 250 / 300
+mm/s, session 9) and artificial stress off (250 mm/s: 0.504, session 7) change
 little. Resolution (reading p): 250 mm/s 0.46 / 0.51 / 0.58 / 0.578 and 300 mm/s 0.36 / 0.35 /
 0.405 / 0.398 at 1 / 0.5 / 0.35 / 0.25 mm (0.25 mm: 13833 particles, about 20 min a run on one
 thread), converged by 0.35 mm; 200 mm/s 0.721 / 0.845 / 0.903 at 1 / 0.5 / 0.35 mm (continuity
@@ -276,6 +281,10 @@ def case_text(speed=0.2, spacing=0.5e-3, reading="p", settle=0.15, name=None, de
     friction_line = ("Wall friction 0.15 on the die, the table and the shoe" if table_friction == FRICTION else
                      f"Wall friction 0.15 on the die and the shoe, {table_friction:g} on the table")
     options = f"--die {die}" + (f" --direction {direction}" if die == "stepped" else "")
+    if alpha is not None:
+        options += f" --alpha {alpha!r}"
+    if table_friction != FRICTION:
+        options += f" --table-friction {table_friction!r}"
     header = f"""! Metal powder die filling (thesis Paper B; Wu & Cocks; ../shared/VALIDATION.md sect. 8).
 ! Written by cases/make_die_fill.py {options} --speed {speed} --spacing {spacing} --reading {reading}.
 ! Plane strain, vacuum. {die_line}.
@@ -372,6 +381,10 @@ def main():
     parser.add_argument("--spacing", type=float, default=0.5e-3, help="particle spacing, m (default 0.5e-3)")
     parser.add_argument("--reading", choices=sorted(READINGS), default="p",
                         help="how the thesis's (d, k) are read (default p; see READINGS)")
+    parser.add_argument("--alpha", type=float, default=None,
+                        help="sensitivity runs: this friction coefficient with the cohesion d instead of a reading")
+    parser.add_argument("--table-friction", type=float, default=FRICTION,
+                        help=f"Coulomb friction of the table under the shoe (default {FRICTION})")
     parser.add_argument("--density", choices=["summation", "continuity"], default="summation",
                         help="density form (default summation)")
     parser.add_argument("--settle", type=float, default=0.15,
@@ -388,7 +401,8 @@ def main():
         return
     out = args.out or Path(__file__).resolve().parent / f"die_fill_{args.die}.nml"
     out.write_text(case_text(args.speed, args.spacing, args.reading, args.settle, density=args.density,
-                             die=args.die, direction=args.direction))
+                             die=args.die, direction=args.direction, table_friction=args.table_friction,
+                             alpha=args.alpha))
     print("wrote", out)
 
 

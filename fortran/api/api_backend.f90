@@ -9,7 +9,8 @@ module api_backend
   use case_type, only: case_t
   use case_reader, only: read_case
   use parameters, only: describe_parameters
-  use kernel, only: kernel_w_dwdr, pair_kernel_row, pair_gradient_row, kernel_support, kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2
+  use kernel, only: kernel_w_dwdr, pair_kernel_row, pair_gradient_row, kernel_support, kernel_cubic_spline, &
+    kernel_quintic_spline, kernel_wendland_c2
   use neighbour_search, only: search_state_t, search_settings_t, search_prepare, search_pairs, &
     compare_with_direct, sorted, search_direct, search_cell_list, search_position_code, box_side
   use position_code, only: sort_auto, sort_insertion, sort_radix, candidates_to_pairs, code_grid_t, &

@@ -92,7 +92,7 @@ contains
     ! Cartesian particles, no correction, no wall particles: add_plain_pairs
     plain = plain_pairs(p)
     ! (velocity_gradient uses its own pair loop wherever this one is not plain)
-    fuse = gradient_sums .and. plain
+    fuse = gradient_sums .and. plain .and. size(p%grad_v, 3) == p%n
     if (fuse) then
       allocate (volume(p%n))
       call particle_volumes(p, volume)
@@ -583,7 +583,8 @@ contains
     dv = 0.0_dp
     dx = 0.0_dp
     allocate (volume(p%n))
-    call particle_volumes(p, volume)
+    ! (after the momentum sweep's pair sums only the mirror images need them)
+    if (.not. (plain .and. pair_sums_done) .or. wall_pairs%n_entries > 0) call particle_volumes(p, volume)
     !$omp parallel do default(none) shared(pairs, wall_pairs, p, dim, correction, nb, continuity, plain, volume, &
     !$omp pair_sums_done) &
     !$omp private(i, j, k, grad, moment, dv, dx, gw, weight, inverse, invertible, n, fit, basis, quadratic_i, &

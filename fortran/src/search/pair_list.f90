@@ -22,7 +22,9 @@ module pair_list
     integer, allocatable :: neighbour(:)  !< (n_entries)
     real(dp), allocatable :: w(:)         !< W(r_ij, h_ij)
     real(dp), allocatable :: gradient_factor(:)   !< (dW/dr)/r at r_ij, 0 for coincident particles
-    logical :: has_values = .true.        !< w holds W_ij (else signalling NaNs)
+    !> w holds W_ij; false (w signalling NaNs) only for the position code's lists without W. (The
+    !> benchmarks' searches with kernel_values false leave w unset in every method.)
+    logical :: has_values = .true.
   end type pair_list_t
 
 contains

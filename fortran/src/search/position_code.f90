@@ -845,7 +845,8 @@ contains
     real(dp), intent(in) :: h(:)
     integer, intent(in) :: dim, start(:), kernel_id, kept(:), upper(:), row_max(:)
     logical, intent(in) :: uniform_h, with_kernel, values
-    real(dp), intent(in) :: distance2(:)
+    ! contiguous: its row slices go to pair_gradient_row without a temporary copy a row
+    real(dp), contiguous, intent(in) :: distance2(:)
     integer, intent(inout) :: lower(:), spilled(:), sources(:)
     type(pair_list_t), intent(inout) :: pairs
     integer :: n, i, j, k, first, row_first, row_last, scan_first, target
