@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import DEBUG_BUILD
 from pysph_fortran import Results, run
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "cases"))
@@ -106,8 +107,10 @@ def test_stepped_die_section_densities_at_0_75_mm(sphsim, tmp_path):
     1.008 for bottom wide / bottom narrow / top), the narrow section is the lowest when the
     shoe passes it first (NW), and lower in NW than in WN as measured. Not asserted here: WN's
     narrow section lowest (0.995 against the wide 0.994: a tie at this spacing; 0.5 mm resolves
-    it, see the validation test)."""
-    sections = stepped_sections(sphsim, tmp_path, 0.75e-3)
+    it, see the validation test). The debug build (bounds checks, 3 minutes at 0.75 mm) runs
+    the same checks at 1 mm, where they hold too (WN 0.993 / 1.006 / 1.001, NW 1.000 / 0.955 /
+    1.005)."""
+    sections = stepped_sections(sphsim, tmp_path, 1.0e-3 if DEBUG_BUILD else 0.75e-3)
     for direction, measured in EXPERIMENT.items():
         got = sections[direction]
         # the die is filled (the shoe passes at 200 mm/s, above the simple die's critical 167.6)
