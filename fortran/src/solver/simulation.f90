@@ -128,7 +128,8 @@ contains
   !> Whether any sum of this run reads the pairs' kernel values W_ij (not only their gradients):
   !> summation density and the Shepard filter, wall particles' state, artificial stress,
   !> gradient corrections, XSPH, the total-Lagrangian form. A Taylor bar needs none of them, and
-  !> the position code then skips W (a step 3-4 % cheaper; pair_list says what guards the rest).
+  !> the position code then skips W (a Taylor step 4 % cheaper: 58.0 against 60.5 ms at 28 135
+  !> on one thread, best of 3 side by side; pair_list says what guards the rest).
   logical function kernel_values_needed(sim) result(needed)
     type(simulation_t), intent(in) :: sim
 
