@@ -13,10 +13,9 @@ ignores), then measures what issue 6 asks of it and writes OUT/silo.json and thr
   radio tags) and the velocity field at 0, 1 and 5 m3 discharged (the thesis's Figures 3-5).
 Checks (issue 6): funnel flow (the bottom wall's material below 5 % of the outlet speed), the top
 surface drawn down at the axis before the wall, the steady rate within 20 % of Beverloo, the
-wall pressure within 10 % of Janssen. Each is reported PASS or FAIL with its numbers. With
---fine, also the steady rate of the same case at half the spacing, run to 4 s (the rate needs the
-outlet resolved: about 5 rings across its radius at the case's spacing, 10 at half of it); it is
-kept under OUT/silo/ and reused while its namelists are unchanged.
+wall pressure within 10 % of Janssen. Each is reported PASS or FAIL with its numbers. The
+fill may be in blocks of different spacing (the case's fine core above the outlet): the rate
+needs the outlet resolved (about 10 rings across its radius), the wall pressure does not.
 """
 import argparse
 import json
@@ -34,7 +33,6 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 VOLUMES = (0.0, 1.0, 5.0)   # m3 discharged: the thesis's Figure 5 states, of its 88.7 m3 fill
 THESIS_FILL = np.pi * 2.1**2 * 6.4   # m3; a smaller silo is shown at the same fractions of its fill
 THESIS = {"rings": 112112, "virtual_nodes": 4800, "dt_seconds": 60e-6}
-FINE_T_END = 4.0    # s: the resolution check's run, long enough for the rate from 0.5 m3 on
 
 
 def run_case(case_path, out, threads):
@@ -53,66 +51,20 @@ def run_case(case_path, out, threads):
     return time.perf_counter() - start
 
 
-def namelists_only(text):
-    """A case's text without comments and blank lines: what the solver reads."""
-    lines = (line.split("!", 1)[0].rstrip() for line in text.splitlines())
-    return "\n".join(line for line in lines if line.strip())
-
-
-def finer_case_text(text, t_end=FINE_T_END):
-    """The case at half its spacing (every block), run to t_end: the resolution check."""
-    out = []
-    for line in text.splitlines():
-        body, _, comment = line.partition("!")
-        key = body.strip().split("=")[0].strip() if "=" in body else ""
-        if key == "spacing":
-            body = f"  spacing = {float(body.split('=')[1]) / 2!r}"
-        elif key == "t_end":
-            body = f"  t_end = {t_end!r}"
-        out.append(body + (" !" + comment if comment else ""))
-    return "\n".join(out) + "\n"
-
-
-def fine_discharge(case_path, folder, threads):
-    """Run (or reuse, when the namelists match) the case at half its spacing to FINE_T_END and
-    measure its rate from 0.5 m3 on, as measure() does for the case itself."""
-    from pysph_fortran import Case, Results
-    from test_silo import BULK_DENSITY, beverloo_rate, discharged_mass
-
-    text = finer_case_text(Path(case_path).read_text())
-    nml, h5 = folder / f"{Path(case_path).stem}_fine.nml", folder / f"{Path(case_path).stem}_fine.h5"
-    if not (h5.exists() and nml.exists() and namelists_only(nml.read_text()) == namelists_only(text)):
-        nml.write_text(text)
-        if h5.exists():
-            h5.unlink()
-    run_case(nml, h5, threads)
-    case = Case.from_file(nml)
-    g = geometry(case)
-    with Results(h5) as results:
-        times = np.array([results.time(k) for k in range(len(results))])
-        mass = discharged_mass(results)
-        info = results.run_info
-        rings = int(np.sum(results.frame(0)["type"] == 1))
-        status = results.status
-    steady = (times > g["open_time"]) & (mass / BULK_DENSITY >= 0.5)
-    rate = float(np.polyfit(times[steady], mass[steady], 1)[0]) if steady.sum() >= 3 else float("nan")
-    beverloo = beverloo_rate(2.0 * g["outlet_radius"])
-    return {"spacing": g["spacing"], "rings": rings, "t_end": float(times[-1]), "status": status,
-            "steps": int(info.get("steps", 0)), "wall_seconds": info.get("wall_total"),
-            "window_from_s": float(times[steady][0]) if steady.any() else None,
-            "measured_kg_per_s": rate, "beverloo_kg_per_s": float(beverloo), "ratio": rate / beverloo,
-            "check": "PASS" if abs(rate / beverloo - 1.0) <= 0.2 else "FAIL",
-            "tolerance": "issue 6: within 20 % of Beverloo (C 0.58, k 1.5, d 12 mm)",
-            "times": times.tolist(), "discharged_kg": mass.tolist()}
-
-
 def geometry(case):
-    """Silo radius, fill height, outlet radius, gate opening time and friction from the case."""
-    fill, wall = case.particles[0], case.particles[1]
+    """Silo radius, fill height, outlet radius, gate opening time, wall friction and the fill's
+    spacings from the case. The fill may be several blocks (a fine core above the outlet in a
+    coarser rest): the radius and height are their extent; `spacing` is the coarsest (the rows
+    at the silo wall, where the wall pressure is measured), `outlet_spacing` the one at the axis."""
+    fills = [p for p in case.particles if not p.get("wall")]
+    radius = max(float(p["x_max"][0]) for p in fills)
+    wall = next(p for p in case.particles if p.get("wall") and float(p["x_min"][0]) >= radius - 1e-9)
     gate = next(p for p in case.particles if p.get("open_time"))
-    return {"radius": float(fill["x_max"][0]), "fill_height": float(fill["x_max"][1]),
+    at_axis = min(fills, key=lambda p: float(p["x_min"][0]))
+    return {"radius": radius, "fill_height": max(float(p["x_max"][1]) for p in fills),
             "outlet_radius": float(gate["x_max"][0]), "open_time": float(gate["open_time"]),
-            "friction": float(wall.get("friction", 0.0)), "spacing": float(fill["spacing"])}
+            "friction": float(wall.get("friction", 0.0)),
+            "spacing": max(float(p["spacing"]) for p in fills), "outlet_spacing": float(at_axis["spacing"])}
 
 
 def frame_at_volume(times, volume, wanted, after):
@@ -192,11 +144,9 @@ def plot(results, report, times, mass, out):
     g = report["geometry"]
     # discharge
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    ax.plot(times, mass / 1e3, label=f"SPH, {g['spacing']} m rings: mass past the outlet")
-    fine = report.get("discharge_at_half_spacing")
-    if fine:
-        ax.plot(fine["times"], np.array(fine["discharged_kg"]) / 1e3,
-                label=f"SPH, {fine['spacing']} m rings ({fine['measured_kg_per_s']:.0f} kg/s)")
+    rings = (f"{g['outlet_spacing']} m rings at the outlet, {g['spacing']} m at the wall"
+             if g["outlet_spacing"] != g["spacing"] else f"{g['spacing']} m rings")
+    ax.plot(times, mass / 1e3, label=f"SPH, {rings}: mass past the outlet")
     opened = times >= g["open_time"]
     beverloo = report["discharge"]["beverloo_kg_per_s"]
     ax.plot(times[opened], beverloo * (times[opened] - g["open_time"]) / 1e3, "k--",
@@ -260,8 +210,6 @@ def main():
     parser.add_argument("--case", type=Path, default=HERE.parent / "cases" / "silo_axisymmetric.nml")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=HERE / "results")
-    parser.add_argument("--fine", action="store_true",
-                        help=f"also the discharge rate at half the spacing, run to {FINE_T_END} s (about 45 min on one thread)")
     args = parser.parse_args()
     folder = args.out / "silo"
     folder.mkdir(parents=True, exist_ok=True)
@@ -276,8 +224,6 @@ def main():
                           "steps": int(info.get("steps", 0)), "wall_seconds": info.get("wall_total", seconds),
                           "threads": args.threads, "thesis": THESIS}
         report["case"] = str(args.case.relative_to(HERE.parent)) if args.case.is_relative_to(HERE.parent) else str(args.case)
-        if args.fine:
-            report["discharge_at_half_spacing"] = fine_discharge(args.case, folder, args.threads)
         plot(results, report, times, mass, args.out)
     (args.out / "silo.json").write_text(json.dumps(report, indent=2) + "\n")
     summary = {key: report[key]["check"] for key in ("discharge", "wall_pressure", "funnel_flow", "top_surface")}

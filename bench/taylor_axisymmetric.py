@@ -1,6 +1,6 @@
 """What the cheaper model costs in accuracy: the Taylor bar in 3D (cases/taylor_bar_3d.nml) and
 in axisymmetric form (cases/taylor_bar_axisymmetric.nml), side by side in one run, at the same
-particle spacings (12, 16 and 22 particles across the diameter), plus finer axisymmetric runs
+particle spacings (12, 16, 22 and 32 particles across the diameter), plus finer axisymmetric runs
 that 3D cannot afford here. Records final length L/L0, foot radius R/R0 (rim_radius: the
 outer particle surfaces, over the same measure of the undeformed bar) and wall time; writes taylor_axisymmetric.json and taylor_axisymmetric.png.
 
@@ -81,13 +81,13 @@ def main():
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for form, across in [("3d", 12), ("axisymmetric", 12), ("3d", 16), ("axisymmetric", 16), ("3d", 22),
-                             ("axisymmetric", 22), ("axisymmetric", 32), ("axisymmetric", 48)]:
+                             ("axisymmetric", 22), ("axisymmetric", 32), ("3d", 32), ("axisymmetric", 48)]:
             row = run(form, across, args.threads, Path(tmp))
             rows.append(row)
             print(f"{form:13s} {across:3d} across: N = {row['particles']:6d}, L/L0 = {row['L_over_L0']:.4f}, "
                   f"R/R0 = {row['R_over_R0']:.3f}, {row['wall_seconds']:.1f} s", flush=True)
     pairs = []
-    for across in (12, 16, 22):
+    for across in (12, 16, 22, 32):
         three = next(r for r in rows if r["form"] == "3d" and r["across"] == across)
         axi = next(r for r in rows if r["form"] == "axisymmetric" and r["across"] == across)
         pairs.append({"across": across, "L_ratio": axi["L_over_L0"] / three["L_over_L0"],
@@ -101,10 +101,11 @@ def main():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (left, middle, right) = plt.subplots(1, 3, figsize=(14, 4))
     for form, marker in (("3d", "o-"), ("axisymmetric", "s-")):
         sel = [r for r in rows if r["form"] == form]
         left.plot([r["across"] for r in sel], [r["L_over_L0"] for r in sel], marker, label=form)
+        middle.plot([r["across"] for r in sel], [r["R_over_R0"] for r in sel], marker, label=form)
         right.loglog([r["wall_seconds"] for r in sel], [r["L_over_L0"] for r in sel], marker, label=form)
         for r in sel:
             right.annotate(str(r["across"]), (r["wall_seconds"], r["L_over_L0"]), fontsize=7)
@@ -112,6 +113,9 @@ def main():
     left.set_xlabel("particles across the diameter")
     left.set_ylabel("L / L0")
     left.legend()
+    middle.set_xlabel("particles across the diameter")
+    middle.set_ylabel("R / R0 (the foot's rim)")
+    middle.legend()
     right.set_xlabel(f"wall time [s], {args.threads} threads")
     right.set_ylabel("L / L0")
     right.set_title("accuracy against cost (labels: particles across)")

@@ -5,7 +5,7 @@ against Janssen's. The discharge against Beverloo belongs to the full-size silo 
 import numpy as np
 import pytest
 
-from pysph_fortran import Case, run
+from pysph_fortran import Case, Simulation, run
 
 from conftest import CASES
 
@@ -45,7 +45,8 @@ def wall_stresses(frame, radius, dx):
     sigma_rr = -frame["p"][real] + frame["sxx"][real]
     sigma_zz = -frame["p"][real] + frame["syy"][real]
     top = z.max() + 0.5 * dx
-    rows = np.round(z / dx).astype(int)
+    # rows of height dx from the floor (a finer core's rows fall two to a row of the wall's)
+    rows = np.floor(z / dx).astype(int)
     depth, wall, vertical = [], [], []
     for row in np.unique(rows):
         in_row = rows == row
@@ -149,16 +150,44 @@ def test_funnel_flow_draws_the_centre_down_first(silo):
     assert drop[centre & upper].mean() > 20 * max(drop[wall & upper].mean(), 1e-5)
 
 
+def test_full_size_fill_blocks_tile_the_cylinder_once():
+    """The full-size case fills its silo in blocks of two spacings (0.025 m rings in the core
+    above the outlet, 0.05 m in the rest): together they hold the cylinder's mass once, no ring
+    doubled at the seam (a missing or doubled column of 0.05 m rings at the seam would change
+    the mass by 2-3 %, a row of the fine core by 0.1 %), and no two rings sit closer than the
+    finer lattice's spacing allows."""
+    case = Case.from_file(CASES / "silo_axisymmetric.nml")
+    fills = [group for group in case.particles if not group.get("wall")]
+    spacings = sorted({group["spacing"] for group in fills})
+    assert len(spacings) == 2
+    radius = max(group["x_max"][0] for group in fills)
+    height = max(group["x_max"][1] for group in fills)
+    with Simulation(case) as sim:
+        real = sim.field("type") == 1
+        x, z, mass = sim.field("x")[real], sim.field("y")[real], sim.field("mass")[real]
+    # a ring's mass is rho 2 pi r A at its cell's centre: exact for the cylinder's volume
+    assert mass.sum() == pytest.approx(BULK_DENSITY * np.pi * radius**2 * height, rel=1e-9)
+    core = min(fills, key=lambda group: group["spacing"])["x_max"][0]
+    seam = np.abs(x - core) < 2 * spacings[1]
+    points = np.column_stack([x[seam], z[seam]])
+    gaps = np.hypot(*(points[:, None, :] - points[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(gaps, np.inf)
+    assert gaps.min() > 0.99 * spacings[0]
+
+
 def janssen_column(spacing):
     """The full-size silo (cases/silo_axisymmetric.nml: fill, Krieg pellets, wall friction and its
     settling - the wall slid up past the fill until stop_time, near-critical damping) at another
     spacing, on a closed floor, up to the end of the damping: the state in which the gate opens."""
     case = Case.from_file(CASES / "silo_axisymmetric.nml")
-    fill, wall = case.particles[0], case.particles[1]
-    floor = next(group for group in case.particles[2:] if np.allclose(group["wall_normal"], [0, 1]) and
-                 not group.get("open_time"))
-    radius, top = fill["x_max"][0], wall["x_max"][1]
-    fill["spacing"] = spacing
+    # the case's fill may be several blocks (a fine core above the outlet): one block here
+    fills = [group for group in case.particles if not group.get("wall")]
+    radius = max(group["x_max"][0] for group in fills)
+    wall = next(group for group in case.particles if group.get("wall") and group["x_min"][0] >= radius)
+    floor = next(group for group in case.particles if group.get("wall") and
+                 np.allclose(group["wall_normal"], [0, 1]) and not group.get("open_time"))
+    fill, top = fills[0], wall["x_max"][1]
+    fill.update(spacing=spacing, x_min=[0.0, 0.0], x_max=[radius, max(group["x_max"][1] for group in fills)])
     wall.update(spacing=spacing, x_max=[radius + 3 * spacing, top])
     floor.update(spacing=spacing, x_min=[0.0, -3 * spacing], x_max=[radius + 3 * spacing, 0.0])
     case.particles[:] = [fill, wall, floor]

@@ -7,7 +7,7 @@ module time_step
   use strings, only: to_text
   implicit none
   private
-  public :: cfl_time_step, find_non_finite
+  public :: cfl_time_step, find_non_finite, find_runaway
 
 contains
 
@@ -59,6 +59,35 @@ contains
       if (len(report) > 0) return
     end do
   end function find_non_finite
+
+  !> Granular cases (Drucker-Prager, Krieg): the first particle (index order) that a step of dt
+  !> carries further than its smoothing length, as 'particle <id> field displacement = <d> ...';
+  !> '' if none. Their densities are floored (leapfrog:density_floor), so a fixed step past the
+  !> stable limit no longer ends in a negative or non-finite density: the particles fly apart at
+  !> kilometres per second with finite values. The CFL step keeps every move below cfl h, far
+  !> from this. Other materials are left to their densities (a gas run with summation density
+  !> may take such steps and survive, tests/test_run_failures.py).
+  function find_runaway(p, dt) result(report)
+    type(particles_t), intent(in) :: p
+    real(dp), intent(in) :: dt
+    character(len=:), allocatable :: report
+    character(len=32) :: moved_text
+    real(dp) :: moved
+    integer :: i
+
+    report = ''
+    if (size(p%volume_strain) == 0) return
+    do i = 1, p%n
+      moved = dt * norm2(p%v_half(1:p%dim, i))
+      if (moved > p%h(i)) then
+        write (moved_text, '(es10.3)') moved
+        report = 'particle ' // to_text(p%id(i)) // ' moved ' // trim(adjustl(moved_text)) // &
+          ' m in one step, more than its smoothing length ' // to_text(p%h(i)) // ' m: the time step is ' // &
+          'past the stable limit'
+        return
+      end if
+    end do
+  end function find_runaway
 
   function describe(p, i, field, values) result(text)
     type(particles_t), intent(in) :: p

@@ -21,7 +21,8 @@ module simulation
   use mirror_walls, only: wall_pairs_t, build_wall_pairs, reflect_escapers
   use stress_tensor, only: von_mises_stress
   use leapfrog, only: start_leapfrog, predict, kick, drift
-  use time_step, only: cfl_time_step, find_non_finite
+  use time_step, only: cfl_time_step, find_non_finite, find_runaway
+  use kernel, only: kernel_w
   use h5part_writer, only: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, &
     h5part_close, run_record_t
   !$ use omp_lib, only: omp_get_max_threads
@@ -179,7 +180,7 @@ contains
     if (sim%synchronised) return
     continuity = sim%case%sph%density == density_continuity
     t0 = clock()
-    call predict(sim%p, sim%dt_previous, continuity)
+    call predict(sim%p, sim%dt_previous, continuity, kernel_w(sim%case%sph%kernel, sim%p%dim, 0.0_dp, 1.0_dp))
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .false.)
     call add_time(sim, phase_update, t0)
     if (sim%case%sph%formulation == formulation_total_lagrangian) then
@@ -253,6 +254,7 @@ contains
     integer(i8) :: t0
     integer :: moved
     logical :: continuity
+    character(len=:), allocatable :: report
 
     call simulation_synchronise(sim, error)
     if (allocated(error)) return
@@ -283,13 +285,19 @@ contains
     if (sim%case%run%damping > 0.0_dp .and. (sim%case%run%damping_time <= 0.0_dp .or. &
         sim%time < sim%case%run%damping_time)) call damp(sim%p, sim%case%run%damping)
     call apply_wall_friction(sim%p, 0.5_dp * (sim%dt_previous + dt))
-    call kick(sim%p, sim%dt_previous, dt, continuity)
+    call kick(sim%p, sim%dt_previous, dt, continuity, kernel_w(sim%case%sph%kernel, sim%p%dim, 0.0_dp, 1.0_dp))
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
       call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
       call drift(sim%p, dt, .true.)
     else
       call drift(sim%p, dt, .false.)
+    end if
+    report = find_runaway(sim%p, dt)
+    if (len(report) > 0) then
+      call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
+        to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
+      return
     end if
     if (size(sim%case%walls) > 0) call reflect_escapers(sim%case%walls, sim%p%x, sim%p%v, sim%p%v_half)
     if (sim%p%has_walls) then
