@@ -171,3 +171,26 @@ def test_separation_density_must_lie_below_the_reference_density(tmp_path):
     with pytest.raises(pf.CaseError, match="separation_density"):
         with pf.Simulation(stretched_block(tmp_path, 3150.0)):
             pass
+
+
+def test_a_loosening_granular_density_stops_at_the_particles_own_share(tmp_path):
+    """Granular continuity density never falls below m W(0, h), what the summation would give a
+    particle with no neighbour left (leapfrog:density_floor). The stretched block (free of stress,
+    so x = x0 (1 + 20 t)), run on to 100 ms, would reach rho_0 / (1 + 20 t)^2 = 0.11 rho_0; the floor is
+    (10 / (7 pi)) / 1.3^2 rho_0 = 0.269 rho_0 for the cubic spline at h = 1.3 dx in 2D."""
+    import pysph_fortran as pf
+
+    case = stretched_block(tmp_path, 2800.0)
+    case.run["n_steps"] = 5000
+    floor = 10.0 / (7.0 * np.pi) / 1.3**2 * 3150.0
+    with pf.Simulation(case) as sim:
+        sim.advance(1000)                     # 20 ms: 0.51 rho_0, above the floor
+        assert sim.field("rho").min() > 1.5 * floor
+        sim.advance(4000)
+        rho = sim.field("rho")
+    assert np.all(np.isfinite(rho))
+    # at the floor, not below it (within 0.1 %: the half-step prediction of the density from
+    # its floored value may add a little)
+    assert rho.min() >= floor * (1.0 - 1e-12)
+    assert rho.min() < floor * 1.001
+    assert np.mean(rho < floor * 1.001) > 0.2
