@@ -1,7 +1,7 @@
 """Silo discharge, axisymmetric (cases/silo_lab_axisymmetric.nml, a coarse version): the walls,
 friction, gate opening, particle removal and the Krieg model working together; and the wall
-pressure of the full-size silo's settled fill (cases/silo_axisymmetric.nml at twice its spacing)
-against Janssen's. The discharge against Beverloo belongs to the full-size silo (issue 6, bench)."""
+pressure of the full-size silo's settled fill (cases/silo_axisymmetric.nml as one block at twice
+its wall spacing) against Janssen's. The discharge against Beverloo belongs to the full-size silo (issue 6, bench)."""
 import numpy as np
 import pytest
 
@@ -237,8 +237,8 @@ def test_settled_fill_carries_its_weight_on_the_wall_friction():
 @pytest.mark.validation
 def test_full_size_silo_wall_pressure_is_janssens():
     """Issue 6: the wall pressure before the gate opens within 10 % of Janssen's for the wall
-    friction and the K measured from the stresses, at the full-size silo's own spacing (0.05 m,
-    the bench's run up to the end of the damping; about 40 s). Measured 9.9 % (K 0.538, friction
+    friction and the K measured from the stresses, at the full-size silo's wall spacing (0.05 m,
+    as one block, up to the end of the damping; about 40 s). Measured 9.9 % (K 0.538, friction
     mobilised 0.29): little margin."""
     _, case, measured = settled_against_janssen(0.05)
     assert measured["mobilised_friction"] > 0.9 * case.particles[1]["friction"]

@@ -3,7 +3,7 @@ module time_step
   use, intrinsic :: ieee_arithmetic, only: ieee_is_finite
   use kinds, only: dp
   use parallel_config, only: parallel_light, parallel_pairs
-  use particles, only: particles_t
+  use particles, only: particles_t, type_virtual, type_fixed
   use strings, only: to_text
   implicit none
   private
@@ -60,16 +60,17 @@ contains
     end do
   end function find_non_finite
 
-  !> Granular cases (Drucker-Prager, Krieg): the first particle (index order) that a step of dt
-  !> carries further than its smoothing length, as 'particle <id> field displacement = <d> ...';
-  !> '' if none. Their densities are floored (leapfrog:density_floor), so a fixed step past the
+  !> Granular cases (Drucker-Prager, Krieg): the first material particle (index order) that a
+  !> step of dt carries further than its smoothing length, as 'particle <id> moved <d> m in one
+  !> step, ...' (by x_dot when use_x_dot, XSPH; else v_half); '' if none. Their densities are floored (leapfrog:density_floor), so a fixed step past the
   !> stable limit no longer ends in a negative or non-finite density: the particles fly apart at
   !> kilometres per second with finite values. The CFL step keeps every move below cfl h, far
   !> from this. Other materials are left to their densities (a gas run with summation density
   !> may take such steps and survive, tests/test_run_failures.py).
-  function find_runaway(p, dt) result(report)
+  function find_runaway(p, dt, use_x_dot) result(report)
     type(particles_t), intent(in) :: p
     real(dp), intent(in) :: dt
+    logical, intent(in) :: use_x_dot
     character(len=:), allocatable :: report
     character(len=32) :: moved_text
     real(dp) :: moved
@@ -78,7 +79,12 @@ contains
     report = ''
     if (size(p%volume_strain) == 0) return
     do i = 1, p%n
-      moved = dt * norm2(p%v_half(1:p%dim, i))
+      if (p%ptype(i) == type_virtual .or. p%ptype(i) == type_fixed) cycle   ! prescribed motion
+      if (use_x_dot) then
+        moved = dt * norm2(p%x_dot(1:p%dim, i))
+      else
+        moved = dt * norm2(p%v_half(1:p%dim, i))
+      end if
       if (moved > p%h(i)) then
         write (moved_text, '(es10.3)') moved
         report = 'particle ' // to_text(p%id(i)) // ' moved ' // trim(adjustl(moved_text)) // &

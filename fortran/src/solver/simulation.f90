@@ -293,7 +293,7 @@ contains
     else
       call drift(sim%p, dt, .false.)
     end if
-    report = find_runaway(sim%p, dt)
+    report = find_runaway(sim%p, dt, sim%case%sph%xsph_epsilon > 0.0_dp)
     if (len(report) > 0) then
       call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
         to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
