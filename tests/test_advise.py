@@ -29,12 +29,15 @@ def test_taylor_bar_3d_is_exactly_axisymmetric_and_much_cheaper():
     assert forms["3D"]["particles"] == 4480
     # the axisymmetric twin at the same spacing: 6 rings across the radius, 40 along the bar
     assert axi["particles"] == 240
-    # issue 6's 10x, and as much cheaper as measured: bench/results/taylor_axisymmetric.json's
-    # runs at this spacing (12 across, 2 threads) within a factor 2 (the cost model's accuracy)
-    assert axi["speedup"]["2"] > 10 and axi["speedup"]["1"] > 10
-    runs = json.loads((BENCH / "taylor_axisymmetric.json").read_text())["runs"]
-    measured = {r["form"]: r["wall_seconds"] for r in runs if r["across"] == 12}
+    # as much cheaper as measured: bench/results/taylor_axisymmetric.json's runs at this spacing
+    # (12 across, 2 threads) within a factor 2 (the cost model's accuracy); issue 6's 10x is a
+    # measured claim, checked on the side-by-side runs at every spacing (session 11: 10.5x at
+    # 12 across, where the estimate from the timings of 1-2 s runs says 9.4x on 2 threads)
+    assert axi["speedup"]["2"] > 5 and axi["speedup"]["1"] > 10
+    bench = json.loads((BENCH / "taylor_axisymmetric.json").read_text())
+    measured = {r["form"]: r["wall_seconds"] for r in bench["runs"] if r["across"] == 12}
     assert 0.5 < axi["speedup"]["2"] / (measured["3d"] / measured["axisymmetric"]) < 2.0
+    assert all(pair["cost_ratio"] > 10 for pair in bench["axisymmetric_over_3d"])
     assert "2D plane strain" in advice["not_cheaper"]
     # the suggested form is a valid case that the reader accepts
     pf.Case.from_string(axi["case_text"]).check()
