@@ -62,9 +62,10 @@ contains
 
   !> Granular cases (Drucker-Prager, Krieg): the first material particle (index order) that a
   !> step of dt carries further than its smoothing length, as 'particle <id> moved <d> m in one
-  !> step, ...' (by x_dot when use_x_dot, XSPH; else v_half); '' if none. Their densities are floored (leapfrog:density_floor), so a fixed step past the
-  !> stable limit no longer ends in a negative or non-finite density: the particles fly apart at
-  !> kilometres per second with finite values. The CFL step keeps every move below cfl h, far
+  !> step, ...' (by x_dot when use_x_dot, XSPH; else v_half); '' if none. Their densities are
+  !> floored (leapfrog:density_floor), so a fixed step past the stable limit no longer ends in a
+  !> negative or non-finite density: the particles fly apart at kilometres per second with
+  !> finite values. The CFL step keeps every move below cfl h, far
   !> from this. Other materials are left to their densities (a gas run with summation density
   !> may take such steps and survive, tests/test_run_failures.py).
   function find_runaway(p, dt, use_x_dot) result(report)
