@@ -56,9 +56,9 @@ def geometry(case):
     spacings from the case. The fill may be several blocks (a fine core above the outlet in a
     coarser rest): the radius and height are their extent; `spacing` is the coarsest (the rows
     at the silo wall, where the wall pressure is measured), `outlet_spacing` the one at the axis."""
-    fills = [p for p in case.particles if not p.get("wall")]
-    radius = max(float(p["x_max"][0]) for p in fills)
-    wall = next(p for p in case.particles if p.get("wall") and float(p["x_min"][0]) >= radius - 1e-9)
+    from test_silo import silo_parts
+
+    fills, radius, wall = silo_parts(case)
     gate = next(p for p in case.particles if p.get("open_time"))
     at_axis = min(fills, key=lambda p: float(p["x_min"][0]))
     return {"radius": radius, "fill_height": max(float(p["x_max"][1]) for p in fills),

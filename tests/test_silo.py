@@ -1,7 +1,8 @@
 """Silo discharge, axisymmetric (cases/silo_lab_axisymmetric.nml, a coarse version): the walls,
 friction, gate opening, particle removal and the Krieg model working together; and the wall
 pressure of the full-size silo's settled fill (cases/silo_axisymmetric.nml as one block at twice
-its wall spacing) against Janssen's. The discharge against Beverloo belongs to the full-size silo (issue 6, bench)."""
+its wall spacing) against Janssen's. The discharge against Beverloo belongs to the full-size
+silo (issue 6, bench)."""
 import numpy as np
 import pytest
 
@@ -34,6 +35,17 @@ def discharged_mass(results):
         real = frame["type"] == 1
         below.append(frame["mass"][real][frame["y"][real] < 0.0].sum())
     return removed + np.array(below)
+
+
+def silo_parts(case):
+    """A silo case's fill blocks (the groups that are not walls: a fine core and a coarser rest,
+    or one block), its radius (the fill's outer extent) and its silo wall (the wall group at or
+    beyond that radius)."""
+    fills = [group for group in case.particles if not group.get("wall")]
+    radius = max(float(group["x_max"][0]) for group in fills)
+    wall = next(group for group in case.particles
+                if group.get("wall") and float(group["x_min"][0]) >= radius - 1e-9)
+    return fills, radius, wall
 
 
 def wall_stresses(frame, radius, dx):
@@ -157,10 +169,9 @@ def test_full_size_fill_blocks_tile_the_cylinder_once():
     the mass by 2-3 %, a row of the fine core by 0.1 %), and no two rings sit closer than the
     finer lattice's spacing allows."""
     case = Case.from_file(CASES / "silo_axisymmetric.nml")
-    fills = [group for group in case.particles if not group.get("wall")]
+    fills, radius, _ = silo_parts(case)
     spacings = sorted({group["spacing"] for group in fills})
     assert len(spacings) == 2
-    radius = max(group["x_max"][0] for group in fills)
     height = max(group["x_max"][1] for group in fills)
     with Simulation(case) as sim:
         real = sim.field("type") == 1
@@ -181,9 +192,7 @@ def janssen_column(spacing):
     spacing, on a closed floor, up to the end of the damping: the state in which the gate opens."""
     case = Case.from_file(CASES / "silo_axisymmetric.nml")
     # the case's fill may be several blocks (a fine core above the outlet): one block here
-    fills = [group for group in case.particles if not group.get("wall")]
-    radius = max(group["x_max"][0] for group in fills)
-    wall = next(group for group in case.particles if group.get("wall") and group["x_min"][0] >= radius)
+    fills, radius, wall = silo_parts(case)
     floor = next(group for group in case.particles if group.get("wall") and
                  np.allclose(group["wall_normal"], [0, 1]) and not group.get("open_time"))
     fill, top = fills[0], wall["x_max"][1]

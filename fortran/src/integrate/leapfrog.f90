@@ -104,7 +104,7 @@ contains
   end function advanced_density
 
   !> The least density a granular particle keeps: its own share of the summation density,
-  !> m_i W(0, h_i), what the sum gives a particle with no neighbour left (0.22 rho_0 for the
+  !> m_i W(0, h_i), what the sum gives a particle with no neighbour left (0.32 rho_0 for the
   !> cubic spline in 2D at h = 1.2 dx; rings: eta, from the planar kernel). A grain in a loosening
   !> stream whose neighbours also loosen has its continuity rate weighted by their cell areas
   !> m_j / eta_j, which grow as their densities fall: in the silo's outlet stream a ring next to
