@@ -513,7 +513,7 @@ contains
     status = status_case_error
     if (.not. valid_handle(handle)) return
     sim => get_simulation(handle)
-    list = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls, size(sim%p%volume_strain) > 0)
+    list = field_names(sim)
     do k = 1, size(list)
       names = trim(names) // ' ' // trim(list(k))
     end do

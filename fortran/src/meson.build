@@ -16,6 +16,7 @@ srcs += files(
   'case/case_type.f90',
   'case/case_reader.f90',
   'state/particles.f90',
+  'state/particle_fields.f90',
   'setup/particle_setup.f90',
   'density/density.f90',
   'boundaries/mirror_walls.f90',

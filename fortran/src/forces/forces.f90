@@ -34,7 +34,7 @@ contains
   !> particles. Where they do, one sweep can do both (momentum_and_energy's gradient_sums).
   pure logical function plain_pairs(p)
     type(particles_t), intent(in) :: p
-    plain_pairs = .not. (p%axisymmetric .or. size(p%grad_correction, 3) > 0 .or. p%has_walls)
+    plain_pairs = .not. (p%axisymmetric .or. p%corrected .or. p%has_walls)
   end function plain_pairs
 
   !> m_j / rho_j once a particle, not once a pair: a division is the costliest step of a sum.
@@ -88,12 +88,12 @@ contains
     dim = p%dim
     allocate (a(6, p%n))
     call stress_over_rho2(p, a)
-    use_artificial = size(p%artificial, 2) > 0
-    corrected = size(p%grad_correction, 3) > 0
+    use_artificial = p%artificial_stress
+    corrected = p%corrected
     ! Cartesian particles, no correction, no wall particles: add_plain_pairs
     plain = plain_pairs(p) .and. .not. reconstructed_viscosity(sph, p)
     ! (velocity_gradient uses its own pair loop wherever this one is not plain)
-    fuse = gradient_sums .and. plain .and. size(p%grad_v, 3) == p%n
+    fuse = gradient_sums .and. plain .and. p%strength
     if (fuse) then
       allocate (volume(p%n))
       call particle_volumes(p, volume)
@@ -523,7 +523,7 @@ contains
     type(sph_settings_t), intent(in) :: sph
     type(particles_t), intent(in) :: p
 
-    reconstructed_viscosity = sph%viscosity_reconstruction .and. p%strength .and. size(p%grad_v, 3) == p%n
+    reconstructed_viscosity = sph%viscosity_reconstruction .and. p%strength .and. p%strength
   end function reconstructed_viscosity
 
   !> The pair's approach (v_i* - v_j*) . x_ij after each velocity is carried to the pair's

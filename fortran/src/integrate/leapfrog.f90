@@ -46,7 +46,7 @@ contains
     logical :: volumetric, granular
 
     half = 0.5_dp * dt_previous
-    volumetric = size(p%volume_strain) > 0
+    volumetric = p%volumetric
     granular = volumetric
     !$omp parallel do default(none) shared(p, half, integrate_density, volumetric, granular, self_weight) private(i) &
     !$omp schedule(static) if(p%n >= parallel_light)
@@ -70,7 +70,7 @@ contains
     logical :: volumetric, granular   ! granular: the case has Drucker-Prager or Krieg material
 
     span = 0.5_dp * (dt_previous + dt)
-    volumetric = size(p%volume_strain) > 0
+    volumetric = p%volumetric
     granular = volumetric
     !$omp parallel do default(none) shared(p, span, integrate_density, volumetric, granular, self_weight) private(i) &
     !$omp schedule(static) if(p%n >= parallel_light)

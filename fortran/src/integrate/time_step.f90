@@ -78,7 +78,7 @@ contains
     integer :: i
 
     report = ''
-    if (size(p%volume_strain) == 0) return
+    if (.not. p%volumetric) return
     do i = 1, p%n
       if (p%ptype(i) == type_virtual .or. p%ptype(i) == type_fixed) cycle   ! prescribed motion
       if (use_x_dot) then

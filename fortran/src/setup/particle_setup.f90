@@ -12,7 +12,8 @@ module particle_setup
   use strings, only: to_text
   use case_type, only: case_t, generator_settings_t, model_krieg, correction_none, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file, shape_segment
-  use particles, only: particles_t, allocate_particles, type_real, type_fixed, type_virtual
+  use particles, only: particles_t, type_real, type_fixed, type_virtual
+  use particle_fields, only: allocate_particles
   use material_models, only: has_strength, has_volume_strain, n_history_of
   implicit none
   private

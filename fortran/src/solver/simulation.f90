@@ -8,7 +8,11 @@ module simulation
   use case_type, only: case_t, density_summation, density_continuity, formulation_total_lagrangian, &
     correction_quadratic, correction_none
   use case_reader, only: read_case
-  use particles, only: particles_t, reorder_particles, keep_particles, id_order, type_virtual, true_density
+  use particles, only: particles_t, id_order, type_virtual, true_density
+  use particle_fields, only: field_info_t, field_visitor_t, particle_field_table, reorder_particles, keep_particles, &
+    output_names, integer_output_names, readable_names, find_component, visit_field, field_present, &
+    group_strength, &
+    group_volumetric, group_walls
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
@@ -30,6 +34,17 @@ module simulation
   private
   public :: simulation_t, simulation_init, simulation_advance, simulation_finish, simulation_field
   public :: simulation_synchronise, simulation_is_finished, field_names
+
+  !> Reads one component of a field (simulation_field).
+  type, extends(field_visitor_t) :: component_reader_t
+    integer :: component = 1
+    integer, allocatable :: order(:)
+    real(dp), allocatable :: values(:)
+  contains
+    procedure :: real1 => read_component_real1
+    procedure :: real2 => read_component_real2
+    procedure :: int1 => read_component_int1
+  end type component_reader_t
 
   integer, parameter :: phase_search = 1, phase_density = 2, phase_forces = 3, phase_update = 4, &
     phase_output = 5, phase_total = 6, phase_stress = 7
@@ -137,7 +152,7 @@ contains
 
     associate (sph => sim%case%sph)
       needed = sph%density == density_summation .or. sph%density_filter_interval > 0 .or. sim%p%has_walls .or. &
-        size(sim%p%artificial, 2) > 0 .or. sph%gradient_correction /= correction_none .or. &
+        sim%p%artificial_stress .or. sph%gradient_correction /= correction_none .or. &
         sph%xsph_epsilon > 0.0_dp .or. sph%formulation == formulation_total_lagrangian
     end associate
   end function kernel_values_needed
@@ -224,7 +239,7 @@ contains
     ! the reconstructed viscosity reads this step's gradients in the momentum sweep: not fused
     fused = sim%p%strength .and. plain_pairs(sim%p) .and. .not. reconstructed_viscosity(sim%case%sph, sim%p)
     if (sim%p%strength) then
-      if (size(sim%p%artificial, 2) > 0) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
+      if (sim%p%artificial_stress) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
       if (.not. fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
         continuity, .false., sim%p)
     end if
@@ -468,8 +483,7 @@ contains
   subroutine write_frame(sim, error)
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
-    character(len=16), allocatable :: real_names(:)
-    character(len=8), parameter :: int_names(3) = [character(len=8) :: 'id', 'type', 'material']
+    character(len=16), allocatable :: real_names(:), int_names(:)
     real(dp), allocatable :: real_fields(:, :)
     integer, allocatable :: int_fields(:, :)
     integer :: k
@@ -483,18 +497,21 @@ contains
       end do
     end if
     if (.not. sim%has_output) return
-    real_names = field_names(sim%p%dim, sim%p%strength, sim%p%has_walls, size(sim%p%volume_strain) > 0)
-    allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, 3))
+    real_names = output_names(sim%p)
+    int_names = integer_output_names(sim%p)
+    allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, size(int_names)))
     do k = 1, size(real_names)
       call simulation_field(sim, trim(real_names(k)), real_fields(:, k), error)
       if (allocated(error)) return
     end do
     block
-      integer, allocatable :: order(:)
-      order = id_order(sim%p)
-      int_fields(:, 1) = sim%p%id(order)
-      int_fields(:, 2) = sim%p%ptype(order)
-      int_fields(:, 3) = sim%case%materials(sim%p%material(order))%id
+      real(dp), allocatable :: values(:)
+      allocate (values(sim%p%n))
+      do k = 1, size(int_names)
+        call simulation_field(sim, trim(int_names(k)), values, error)
+        if (allocated(error)) return
+        int_fields(:, k) = nint(values)
+      end do
     end block
     call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error, &
       removed_mass=sim%removed_mass, removed_count=sim%removed_count)
@@ -527,144 +544,115 @@ contains
     call h5part_write_run(sim%output, record, error)
   end subroutine write_run_record
 
-  !> Names of the real per-particle fields written to each frame: solids add the deviatoric
-  !> stress components the dimension uses, the von Mises stress and the plastic strain.
-  function field_names(dim, strength, walls, volumetric) result(names)
-    integer, intent(in) :: dim
-    logical, intent(in) :: strength, walls, volumetric
+  !> Names of the real per-particle fields written to each frame of the simulation, in frame
+  !> order (particle_fields: output_names).
+  function field_names(sim) result(names)
+    type(simulation_t), intent(in) :: sim
     character(len=16), allocatable :: names(:)
-    character(len=16), parameter :: position(3) = [character(len=16) :: 'x', 'y', 'z']
-    character(len=16), parameter :: velocity(3) = [character(len=16) :: 'vx', 'vy', 'vz']
 
-    names = [position(1:dim), velocity(1:dim), [character(len=16) :: 'rho', 'p', 'e', 'h', 'mass', 'c']]
-    if (walls) names = [names, [character(len=16) :: 'wall_force']]
-    if (.not. strength) return
-    select case (dim)
-    case (1)
-      names = [names, [character(len=16) :: 'sxx']]
-    case (2)
-      names = [names, [character(len=16) :: 'sxx', 'syy', 'szz', 'sxy']]
-    case default
-      names = [names, [character(len=16) :: 'sxx', 'syy', 'szz', 'sxy', 'syz', 'szx']]
-    end select
-    names = [names, [character(len=16) :: 'von_mises', 'plastic_strain']]
-    if (volumetric) names = [names, [character(len=16) :: 'volume_strain']]
+    names = output_names(sim%p)
   end function field_names
 
-  !> One field of the synchronised state, in increasing particle-id order, as reals.
+  !> One field of the synchronised state, in increasing particle-id order, as reals: any
+  !> component name of the field list (frames' fields, id, type, material, ax ay az).
   subroutine simulation_field(sim, name, values, error)
-    type(simulation_t), intent(in) :: sim
+    type(simulation_t), intent(inout) :: sim
     character(len=*), intent(in) :: name
     real(dp), intent(out) :: values(:)
     type(error_t), allocatable, intent(out) :: error
-    integer :: component, i
+    integer :: field, component, i
     integer, allocatable :: order(:)
+    type(component_reader_t) :: reader
 
     if (size(values) /= sim%p%n) then
       call fatal_error(error, status_case_error, 'field ' // name // ': buffer holds ' // &
         to_text(size(values)) // ' values for ' // to_text(sim%p%n) // ' particles')
       return
     end if
-    component = 0
-    select case (name)
-    case ('x', 'vx', 'ax')
-      component = 1
-    case ('y', 'vy', 'ay')
-      component = 2
-    case ('z', 'vz', 'az')
-      component = 3
-    end select
-    if (component > sim%p%dim) then
-      call fatal_error(error, status_case_error, "field '" // name // "' does not exist in " // &
-        to_text(sim%p%dim) // 'D')
+    call find_component(sim%p, name, field, component)
+    if (field == 0) then
+      call fatal_error(error, status_case_error, unknown_field_message(sim%p, name))
       return
     end if
     order = id_order(sim%p)
     select case (name)
-    case ('x', 'y', 'z')
-      values = sim%p%x(component, order)
-    case ('vx', 'vy', 'vz')
-      values = sim%p%v(component, order)
-    case ('ax', 'ay', 'az')
-      ! not written to the results; the acceleration of the last evaluation, for tests
-      values = sim%p%a(component, order)
     case ('rho')
       do i = 1, sim%p%n
         values(i) = true_density(sim%p, order(i))
       end do
-    case ('p')
-      values = sim%p%p(order)
-    case ('e')
-      values = sim%p%e(order)
-    case ('h')
-      values = sim%p%h(order)
-    case ('mass')
-      values = sim%p%mass(order)
-    case ('c')
-      values = sim%p%c(order)
-    case ('volume_strain')
-      if (size(sim%p%volume_strain) == 0) then
-        call fatal_error(error, status_case_error, "field 'volume_strain' exists only with drucker_prager " // &
-          "or krieg materials")
-        return
-      end if
-      values = sim%p%volume_strain(order)
     case ('wall_force')
-      if (.not. sim%p%has_walls) then
-        call fatal_error(error, status_case_error, "field 'wall_force' exists only with wall particles")
-        return
-      end if
       values = sim%p%contact_force(order) * sim%p%mass(order)
-    case ('id')
-      values = real(sim%p%id(order), dp)
-    case ('type')
-      values = real(sim%p%ptype(order), dp)
-    case ('material')
-      values = real(sim%case%materials(sim%p%material(order))%id, dp)
-    case ('sxx', 'syy', 'szz', 'sxy', 'syz', 'szx', 'von_mises', 'plastic_strain')
-      if (.not. sim%p%strength) then
-        call fatal_error(error, status_case_error, "field '" // name // "' exists only with a solid material")
-        return
-      end if
-      call solid_field(sim, name, order, values)
-    case default
-      call fatal_error(error, status_case_error, "unknown field '" // name // "'; fields: x y z vx vy vz " // &
-        "rho p e h mass c id type material")
-    end select
-  end subroutine simulation_field
-
-  subroutine solid_field(sim, name, order, values)
-    type(simulation_t), intent(in) :: sim
-    character(len=*), intent(in) :: name
-    integer, intent(in) :: order(:)
-    real(dp), intent(inout) :: values(:)
-    integer :: i, component
-
-    select case (name)
     case ('von_mises')
       do i = 1, sim%p%n
         values(i) = von_mises_stress(sim%p%stress(:, order(i)))
       end do
-    case ('plastic_strain')
-      values = sim%p%plastic_strain(order)
+    case ('material')
+      values = real(sim%case%materials(sim%p%material(order))%id, dp)
     case default
-      select case (name)
-      case ('sxx')
-        component = 1
-      case ('syy')
-        component = 2
-      case ('szz')
-        component = 3
-      case ('sxy')
-        component = 4
-      case ('syz')
-        component = 5
-      case default
-        component = 6
-      end select
-      values = sim%p%stress(component, order)
+      reader%component = component
+      reader%order = order
+      call visit_field(sim%p, field, reader)
+      values = reader%values
     end select
-  end subroutine solid_field
+  end subroutine simulation_field
+
+  !> Why a field name was refused: the names this simulation has, or the condition under which
+  !> the name exists.
+  function unknown_field_message(p, name) result(message)
+    type(particles_t), intent(in) :: p
+    character(len=*), intent(in) :: name
+    character(len=:), allocatable :: message
+    character(len=16), allocatable :: names(:)
+    type(field_info_t), allocatable :: fields(:)
+    integer :: k
+
+    fields = particle_field_table()
+    do k = 1, size(fields)
+      if (index(' ' // trim(fields(k)%components) // ' ', ' ' // name // ' ') == 0) cycle
+      if (field_present(p, fields(k))) then
+        message = "field '" // name // "' does not exist in " // to_text(p%dim) // 'D'
+        return
+      end if
+      select case (fields(k)%group)
+      case (group_strength)
+        message = "field '" // name // "' exists only with a solid material"
+      case (group_volumetric)
+        message = "field '" // name // "' exists only with drucker_prager or krieg materials"
+      case (group_walls)
+        message = "field '" // name // "' exists only with wall particles"
+      case default
+        message = "field '" // name // "' exists only with the option that allocates it"
+      end select
+      return
+    end do
+    names = readable_names(p)
+    message = "unknown field '" // name // "'; fields:"
+    do k = 1, size(names)
+      message = message // ' ' // trim(names(k))
+    end do
+  end function unknown_field_message
+
+  !> Reads one component of a stored field in the given particle order.
+  subroutine read_component_real1(self, info, a)
+    class(component_reader_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:)
+    self%values = a(self%order)
+  end subroutine read_component_real1
+
+  subroutine read_component_real2(self, info, a)
+    class(component_reader_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :)
+    self%values = a(self%component, self%order)
+  end subroutine read_component_real2
+
+  subroutine read_component_int1(self, info, a)
+    class(component_reader_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    integer, allocatable, intent(inout) :: a(:)
+    self%values = real(a(self%order), dp)
+  end subroutine read_component_int1
 
   integer(i8) function clock()
     call system_clock(clock)

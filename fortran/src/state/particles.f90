@@ -1,11 +1,12 @@
 !> The particle state: structure-of-arrays fields allocated from the case, never fixed-size.
 !> Vectors are stored (dim, n) so one particle's components are adjacent in the pair loops.
+!> Every array is listed once, in particle_fields, which allocates, reorders, writes and
+!> restores them; a new array is added there too.
 module particles
   use kinds, only: dp
   implicit none
   private
-  public :: particles_t, allocate_particles, reorder_particles, keep_particles, id_order, true_density, &
-    continuity_weight
+  public :: particles_t, id_order, true_density, continuity_weight
   public :: type_real, type_virtual, type_fixed
 
   integer, parameter :: type_real = 1      !< an ordinary particle
@@ -41,7 +42,11 @@ module particles
     ! positive; Drucker-Prager, Krieg) integrate it like the stress: at t_n, the half step and
     ! its rate -tr(grad v). Zero-sized otherwise.
     real(dp), allocatable :: volume_strain(:), volume_strain_half(:), volume_strain_rate(:)
-    logical :: strength = .false.
+    ! The set's traits: which groups of fields it has (particle_fields: field_present).
+    logical :: strength = .false.           !< deviatoric stress and its companions
+    logical :: artificial_stress = .false.  !< the artificial stress of solids
+    logical :: corrected = .false.          !< kernel-gradient correction matrices of solids
+    logical :: volumetric = .false.         !< the volumetric strain history (granular models)
     !> Axisymmetric (r, z): each particle is a ring, and `rho` holds the density per unit area of
     !> the (r, z) plane, eta = 2 pi r rho, so the planar SPH sums apply to it (true_density).
     logical :: axisymmetric = .false.
@@ -67,146 +72,6 @@ module particles
   end type particles_t
 
 contains
-
-  subroutine allocate_particles(p, n, dim, strength, artificial_stress, n_history, walls, volumetric, corrected)
-    type(particles_t), intent(out) :: p
-    integer, intent(in) :: n, dim, n_history
-    logical, intent(in) :: strength, artificial_stress
-    logical, intent(in), optional :: walls, volumetric, corrected
-    integer :: n_solid, n_wall, n_volume, n_corrected
-
-    p%n = n
-    p%dim = dim
-    allocate (p%x(dim, n), p%v(dim, n), p%v_half(dim, n), p%a(dim, n), p%x_dot(dim, n))
-    allocate (p%mass(n), p%rho(n), p%p(n), p%e(n), p%h(n), p%c(n))
-    allocate (p%e_half(n), p%rho_half(n), p%de(n), p%drho(n), p%hoop_factor(n))
-    p%hoop_factor = 1.0_dp
-    allocate (p%id(n), p%ptype(n), p%material(n))
-    p%strength = strength
-    n_solid = 0
-    if (strength) n_solid = n
-    allocate (p%spacing(n))
-    allocate (p%stress(6, n_solid), p%stress_half(6, n_solid), p%stress_rate(6, n_solid))
-    allocate (p%grad_v(3, 3, n_solid), p%plastic_strain(n_solid))
-    if (artificial_stress) then
-      allocate (p%artificial(6, n_solid))
-    else
-      allocate (p%artificial(6, 0))
-    end if
-    allocate (p%history(n_history, n))
-    n_corrected = 0
-    if (present(corrected)) then
-      if (corrected) n_corrected = n_solid
-    end if
-    allocate (p%grad_correction(3, 9, n_corrected), p%correction_order(n_corrected))
-    p%grad_correction = 0.0_dp
-    p%correction_order = 0
-    n_volume = 0
-    if (present(volumetric)) then
-      if (volumetric) n_volume = n
-    end if
-    allocate (p%volume_strain(n_volume), p%volume_strain_half(n_volume), p%volume_strain_rate(n_volume))
-    p%volume_strain = 0.0_dp; p%volume_strain_half = 0.0_dp; p%volume_strain_rate = 0.0_dp
-    p%has_walls = .false.
-    if (present(walls)) p%has_walls = walls
-    n_wall = 0
-    if (p%has_walls) n_wall = n
-    allocate (p%wall_normal(dim, n_wall), p%wall_friction(n_wall), p%wall_open_time(n_wall))
-    allocate (p%wall_reverse_time(n_wall), p%wall_start_time(n_wall), p%wall_start_velocity(dim, n_wall))
-    p%wall_reverse_time = huge(1.0_dp)
-    p%wall_start_time = huge(1.0_dp)
-    p%wall_start_velocity = 0.0_dp
-    allocate (p%wall_stop_time(n_wall))
-    p%wall_stop_time = huge(1.0_dp)
-    allocate (p%contact_force(n_wall), p%contact_normal(dim, n_wall), p%contact_friction(n_wall))
-    allocate (p%corner_normal(dim, n_wall), p%corner_offset(dim, n_wall))
-    p%corner_normal = 0.0_dp; p%corner_offset = 0.0_dp
-    allocate (p%contact_velocity(dim, n_wall))
-    p%wall_normal = 0.0_dp; p%wall_friction = 0.0_dp; p%wall_open_time = huge(1.0_dp)
-    p%contact_force = 0.0_dp; p%contact_normal = 0.0_dp; p%contact_friction = 0.0_dp
-    p%contact_velocity = 0.0_dp
-    p%x = 0.0_dp; p%v = 0.0_dp; p%v_half = 0.0_dp; p%a = 0.0_dp; p%x_dot = 0.0_dp
-    p%mass = 0.0_dp; p%rho = 0.0_dp; p%p = 0.0_dp; p%e = 0.0_dp; p%h = 0.0_dp; p%c = 0.0_dp
-    p%e_half = 0.0_dp; p%rho_half = 0.0_dp; p%de = 0.0_dp; p%drho = 0.0_dp
-    p%id = 0; p%ptype = type_real; p%material = 1
-    p%spacing = 0.0_dp
-    p%stress = 0.0_dp; p%stress_half = 0.0_dp; p%stress_rate = 0.0_dp; p%grad_v = 0.0_dp
-    p%plastic_strain = 0.0_dp; p%artificial = 0.0_dp; p%history = 0.0_dp
-  end subroutine allocate_particles
-
-  !> Put old particle order(k) in place k, for every field (neighbours close in memory after a
-  !> position-code sort). Ids travel with their particles, so output stays in id order.
-  subroutine reorder_particles(p, order)
-    type(particles_t), intent(inout) :: p
-    integer, intent(in) :: order(:)
-
-    p%x = p%x(:, order)
-    p%v = p%v(:, order)
-    p%v_half = p%v_half(:, order)
-    p%a = p%a(:, order)
-    p%x_dot = p%x_dot(:, order)
-    p%mass = p%mass(order)
-    p%rho = p%rho(order)
-    p%p = p%p(order)
-    p%e = p%e(order)
-    p%h = p%h(order)
-    p%c = p%c(order)
-    p%e_half = p%e_half(order)
-    p%rho_half = p%rho_half(order)
-    p%de = p%de(order)
-    p%drho = p%drho(order)
-    p%hoop_factor = p%hoop_factor(order)
-    p%id = p%id(order)
-    p%ptype = p%ptype(order)
-    p%material = p%material(order)
-    p%spacing = p%spacing(order)
-    if (p%strength) then
-      p%stress = p%stress(:, order)
-      p%stress_half = p%stress_half(:, order)
-      p%stress_rate = p%stress_rate(:, order)
-      p%grad_v = p%grad_v(:, :, order)
-      p%plastic_strain = p%plastic_strain(order)
-      if (size(p%artificial, 2) > 0) p%artificial = p%artificial(:, order)
-      if (size(p%grad_correction, 3) > 0) then
-        p%grad_correction = p%grad_correction(:, :, order)
-        p%correction_order = p%correction_order(order)
-      end if
-    end if
-    if (size(p%history, 1) > 0) p%history = p%history(:, order)
-    if (size(p%volume_strain) > 0) then
-      p%volume_strain = p%volume_strain(order)
-      p%volume_strain_half = p%volume_strain_half(order)
-      p%volume_strain_rate = p%volume_strain_rate(order)
-    end if
-    if (p%has_walls) then
-      p%wall_normal = p%wall_normal(:, order)
-      p%corner_normal = p%corner_normal(:, order)
-      p%corner_offset = p%corner_offset(:, order)
-      p%wall_friction = p%wall_friction(order)
-      p%wall_open_time = p%wall_open_time(order)
-      p%wall_reverse_time = p%wall_reverse_time(order)
-      p%wall_start_time = p%wall_start_time(order)
-      p%wall_start_velocity = p%wall_start_velocity(:, order)
-      p%wall_stop_time = p%wall_stop_time(order)
-      p%contact_force = p%contact_force(order)
-      p%contact_normal = p%contact_normal(:, order)
-      p%contact_friction = p%contact_friction(order)
-      p%contact_velocity = p%contact_velocity(:, order)
-    end if
-  end subroutine reorder_particles
-
-  !> Keep only the particles where `keep` is true (in their present order): particles that left
-  !> the domain, or the wall particles of an opening that has opened, are removed.
-  subroutine keep_particles(p, keep)
-    type(particles_t), intent(inout) :: p
-    logical, intent(in) :: keep(:)
-    integer, allocatable :: order(:)
-    integer :: k
-
-    order = pack([(k, k = 1, p%n)], keep)
-    call reorder_particles(p, order)
-    p%n = size(order)
-  end subroutine keep_particles
 
   !> The mass density of particle i (rho, or eta / (2 pi r) of a ring); of `value` instead of
   !> rho(i) when given (the half-step density).
