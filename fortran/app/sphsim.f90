@@ -1,5 +1,6 @@
 !> sphsim: run a case file and write HDF5 results.
 !>   sphsim CASE.nml [-o OUT.h5] [--quiet]
+!>   sphsim CASE.nml --restart OUT.h5 [--quiet]
 !>   sphsim --describe [--markdown]
 !> Exit status: 0 done, 1 usage, 2 bad case input, 3 the run failed, 4 results could not be written.
 program sphsim
@@ -7,11 +8,11 @@ program sphsim
   use kinds, only: dp, i8
   use errors, only: error_t
   use parameters, only: describe_parameters
-  use simulation, only: simulation_t, simulation_init, simulation_advance, simulation_finish, &
+  use simulation, only: simulation_t, simulation_init, simulation_restart, simulation_advance, simulation_finish, &
     simulation_is_finished
   implicit none
 
-  character(len=:), allocatable :: case_path, out_path, argument
+  character(len=:), allocatable :: case_path, out_path, restart_path, argument
   logical :: quiet, describe, markdown
   integer :: k, n_args
   type(simulation_t), allocatable :: sim
@@ -22,6 +23,7 @@ program sphsim
   markdown = .false.
   case_path = ''
   out_path = ''
+  restart_path = ''
   n_args = command_argument_count()
   k = 1
   do while (k <= n_args)
@@ -40,6 +42,10 @@ program sphsim
       if (k == n_args) call usage_error("option '" // argument // "' needs a file name")
       k = k + 1
       out_path = get_argument(k)
+    case ('--restart')
+      if (k == n_args) call usage_error("option '" // argument // "' needs the results file to continue")
+      k = k + 1
+      restart_path = get_argument(k)
     case default
       if (argument(1:1) == '-') call usage_error("unknown option '" // argument // "'")
       if (len(case_path) > 0) call usage_error("only one case file can be given")
@@ -53,13 +59,27 @@ program sphsim
     stop
   end if
   if (len(case_path) == 0) call usage_error('no case file given')
+  if (len(restart_path) > 0) then
+    if (len(out_path) > 0 .and. out_path /= restart_path) call usage_error('--restart continues writing ' // &
+      'into the file it reads; leave out -o or give the same file')
+    out_path = restart_path
+  end if
   if (len(out_path) == 0) out_path = default_output(case_path)
 
   allocate (sim)
-  call simulation_init(sim, case_path, out_path, error)
+  if (len(restart_path) > 0) then
+    call simulation_restart(sim, case_path, restart_path, error)
+  else
+    call simulation_init(sim, case_path, out_path, error)
+  end if
   if (.not. allocated(error)) then
-    if (.not. quiet) write (output_unit, '(a)') 'sphsim: ' // case_path // ' -> ' // out_path // ', ' // &
-      trim(int_text(sim%p%n)) // ' particles'
+    if (.not. quiet .and. len(restart_path) > 0) then
+      write (output_unit, '(a,i0,a,es11.4,a)') 'sphsim: ' // case_path // ' continues ' // out_path // &
+        ' from step ', sim%step, ', t = ', sim%time, ', ' // trim(int_text(sim%p%n)) // ' particles'
+    else if (.not. quiet) then
+      write (output_unit, '(a)') 'sphsim: ' // case_path // ' -> ' // out_path // ', ' // &
+        trim(int_text(sim%p%n)) // ' particles'
+    end if
     call run_with_progress(sim, quiet, error)
   end if
   call simulation_finish(sim, finish_error)
@@ -135,10 +155,13 @@ contains
   subroutine usage(unit)
     integer, intent(in) :: unit
     write (unit, '(a)') 'usage: sphsim CASE.nml [-o OUT.h5] [--quiet]'
+    write (unit, '(a)') '       sphsim CASE.nml --restart OUT.h5 [--quiet]'
     write (unit, '(a)') '       sphsim --describe [--markdown]'
     write (unit, '(a)') ''
     write (unit, '(a)') 'Runs an SPH case file and writes HDF5 results (H5Part layout).'
     write (unit, '(a)') '  -o, --output FILE  results file (default: CASE.h5 in the current directory)'
+    write (unit, '(a)') '  --restart FILE     continue the run of CASE that wrote FILE from its last complete frame,'
+    write (unit, '(a)') '                     writing on into FILE (the same steps as a run that never stopped)'
     write (unit, '(a)') '  -q, --quiet        no progress lines'
     write (unit, '(a)') '  --describe         print every case parameter: unit, default, allowed values'
     write (unit, '(a)') '  --markdown         with --describe: as the Markdown of cases/README.md'

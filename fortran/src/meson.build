@@ -33,6 +33,8 @@ srcs += files(
   'integrate/leapfrog.f90',
   'integrate/time_step.f90',
   'io/xdmf_writer.f90',
+  'io/hdf5_arrays.f90',
+  'io/restart_state.f90',
   'io/h5part_writer.f90',
   'solver/simulation.f90',
 )

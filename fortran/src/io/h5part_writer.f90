@@ -12,9 +12,10 @@ module h5part_writer
   use case_type, only: case_t
   use parameters, only: kind_string
   use xdmf_writer, only: xdmf_sidecar_t, xdmf_start, xdmf_add_frame
+  use hdf5_arrays, only: has_member, get_scalar, member_length
   implicit none
   private
-  public :: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, h5part_close
+  public :: h5part_file_t, h5part_create, h5part_open_existing, h5part_resume_after, h5part_write_frame, h5part_write_run, h5part_close
   public :: run_record_t
 
   type :: h5part_file_t
@@ -89,6 +90,70 @@ contains
     end if
     call xdmf_start(file%sidecar, path, error)
   end subroutine h5part_create
+
+  !> Open the results file of an earlier run to continue it (h5part_resume_after follows).
+  subroutine h5part_open_existing(file, path, error)
+    type(h5part_file_t), intent(inout) :: file
+    character(len=*), intent(in) :: path
+    type(error_t), allocatable, intent(out) :: error
+    integer :: status
+
+    file%path = path
+    call h5open_f(status)
+    if (status == 0) call h5fopen_f(path, H5F_ACC_RDWR_F, file%file_id, status)
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, "cannot open results file '" // path // "' to continue it")
+      return
+    end if
+    file%is_open = .true.
+    call h5gopen_f(file%file_id, 'run', file%run_id, status)
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, "'" // path // "' has no /run record: not a results file of sphsim")
+      call h5fclose_f(file%file_id, status)
+      file%is_open = .false.
+    end if
+  end subroutine h5part_open_existing
+
+  !> Keep frames 0 to `last_frame` of a reopened file: later ones (written after the restart
+  !> record, or cut short) are removed, and the sidecar is rewritten for the frames kept, with
+  !> the field names of the run.
+  subroutine h5part_resume_after(file, last_frame, real_names, int_names, error)
+    type(h5part_file_t), intent(inout) :: file
+    integer, intent(in) :: last_frame
+    character(len=*), intent(in) :: real_names(:), int_names(:)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: status, k, count, closed
+    integer(hid_t) :: group_id
+    real(dp) :: time
+
+    status = 0
+    k = last_frame + 1
+    do while (has_member(file%file_id, 'Step#' // to_text(k)))
+      call h5ldelete_f(file%file_id, 'Step#' // to_text(k), status)
+      if (status /= 0) exit
+      k = k + 1
+    end do
+    if (status /= 0) then
+      call fatal_error(error, status_io_error, "cannot remove the frames after Step#" // to_text(last_frame) // &
+        " from '" // file%path // "'")
+      return
+    end if
+    file%frames = last_frame + 1
+    count = 0
+    call xdmf_start(file%sidecar, file%path, error)
+    do k = 0, last_frame
+      if (allocated(error)) return
+      call h5gopen_f(file%file_id, 'Step#' // to_text(k), group_id, status)
+      if (status /= 0) exit
+      call get_scalar(group_id, 'TimeValue', time, status)
+      count = member_length(group_id, 'id')
+      call h5gclose_f(group_id, closed)
+      if (status /= 0 .or. count < 0) exit
+      call xdmf_add_frame(file%sidecar, time, count, real_names, int_names, error)
+    end do
+    if (status /= 0 .or. count < 0) call fatal_error(error, status_io_error, "frame Step#" // to_text(k) // &
+      " of '" // file%path // "' is unreadable")
+  end subroutine h5part_resume_after
 
   logical function is_whole(value)
     real(dp), intent(in) :: value

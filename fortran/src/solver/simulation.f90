@@ -28,11 +28,12 @@ module simulation
   use time_step, only: cfl_time_step, find_non_finite, find_runaway
   use kernel, only: kernel_w
   use h5part_writer, only: h5part_file_t, h5part_create, h5part_write_frame, h5part_write_run, &
-    h5part_close, run_record_t
+    h5part_close, run_record_t, h5part_open_existing, h5part_resume_after
+  use restart_state, only: restart_scalars_t, restart_write, restart_read
   !$ use omp_lib, only: omp_get_max_threads
   implicit none
   private
-  public :: simulation_t, simulation_init, simulation_advance, simulation_finish, simulation_field
+  public :: simulation_t, simulation_init, simulation_restart, simulation_advance, simulation_finish, simulation_field
   public :: simulation_synchronise, simulation_is_finished, field_names
 
   !> Reads one component of a field (simulation_field).
@@ -113,6 +114,56 @@ contains
     if (sim%case%run%dt_min > 0.0_dp) sim%dt_floor = sim%case%run%dt_min
     call write_frame(sim, error)
   end subroutine simulation_init
+
+  !> Continue the run whose results file is `results_path` from its last complete frame: the
+  !> case is read again (it fixes which fields exist), the state is restored from the file's
+  !> restart record, frames after that one are dropped, and the run goes on writing into the
+  !> same file. The steps taken are those of a run that never stopped, bit for bit.
+  subroutine simulation_restart(sim, case_path, results_path, error)
+    type(simulation_t), intent(out) :: sim
+    character(len=*), intent(in) :: case_path, results_path
+    type(error_t), allocatable, intent(out) :: error
+    type(restart_scalars_t) :: scalars
+
+    sim%clock_start = clock()
+    call read_case(case_path, sim%case, error)
+    if (allocated(error)) return
+    if (sim%case%sph%formulation == formulation_total_lagrangian .and. &
+        (sim%case%sph%xsph_epsilon > 0.0_dp .or. size(sim%case%walls) > 0)) then
+      call fatal_error(error, status_case_error, case_path // ': a total-Lagrangian run with XSPH or mirror ' // &
+        'walls cannot be restarted (its reference pairs are not part of the restart record)')
+      return
+    end if
+    call create_particles(sim%case, sim%p, error)
+    if (allocated(error)) return
+    call h5part_open_existing(sim%output, results_path, error)
+    if (allocated(error)) return
+    sim%has_output = .true.
+    call restart_read(sim%output%file_id, results_path, scalars, sim%p, sim%search, sim%reference, error)
+    if (allocated(error)) return
+    sim%time = scalars%time
+    sim%dt = scalars%dt
+    sim%dt_previous = scalars%dt_previous
+    sim%dt_floor = scalars%dt_floor
+    sim%next_output_time = scalars%next_output_time
+    sim%step = scalars%step
+    sim%last_frame_step = scalars%step
+    sim%removed_count = scalars%removed_count
+    sim%removed_mass = scalars%removed_mass
+    sim%wall_returns = scalars%wall_returns
+    sim%wall = scalars%wall
+    sim%clock_start = sim%clock_start - int(scalars%wall(phase_total) * real(clock_rate(), dp), i8)
+    call h5part_resume_after(sim%output, scalars%frame, output_names(sim%p), integer_output_names(sim%p), error)
+    if (allocated(error)) return
+    ! The rates of the restored state are those of the frame; the next step reads them and, for
+    ! XSPH and the walls, the pairs, which follow from the positions and the search's candidates.
+    if (sim%case%sph%formulation /= formulation_total_lagrangian) call search_pairs(sim%search, &
+      sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs, w_needed=kernel_values_needed(sim))
+    sim%synchronised = .true.
+    sim%ready = .true.
+    sim%failure = ''
+    call write_run_record(sim, error)
+  end subroutine simulation_restart
 
   !> A fixed time step above the stable limit min h / (c + |v|) (Courant number 1) is refused,
   !> unless the case asks to run unstable for a stability study.
@@ -516,9 +567,32 @@ contains
     call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error, &
       removed_mass=sim%removed_mass, removed_count=sim%removed_count)
     if (allocated(error)) return
+    call write_restart_record(sim, error)
+    if (allocated(error)) return
     call write_run_record(sim, error)
     call add_time(sim, phase_output, t0)
   end subroutine write_frame
+
+  !> The restart record of the frame just written (restart_state).
+  subroutine write_restart_record(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    type(restart_scalars_t) :: scalars
+
+    scalars%frame = sim%output%frames - 1
+    scalars%step = sim%step
+    scalars%removed_count = sim%removed_count
+    scalars%wall_returns = sim%wall_returns
+    scalars%time = sim%time
+    scalars%dt = sim%dt
+    scalars%dt_previous = sim%dt_previous
+    scalars%dt_floor = sim%dt_floor
+    scalars%next_output_time = sim%next_output_time
+    scalars%removed_mass = sim%removed_mass
+    scalars%wall = sim%wall
+    scalars%wall(phase_total) = seconds_since(sim%clock_start)
+    call restart_write(sim%output%file_id, scalars, sim%p, sim%search, sim%reference, error)
+  end subroutine write_restart_record
 
   subroutine write_run_record(sim, error)
     type(simulation_t), intent(inout) :: sim
@@ -657,6 +731,11 @@ contains
   integer(i8) function clock()
     call system_clock(clock)
   end function clock
+
+  integer(i8) function clock_rate()
+    integer(i8) :: now
+    call system_clock(now, clock_rate)
+  end function clock_rate
 
   real(dp) function seconds_since(start)
     integer(i8), intent(in) :: start
