@@ -77,6 +77,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="also plot the final frame to this image; shock-tube cases get "
         "the exact Riemann solution overlaid",
     )
+    run.add_argument(
+        "--restart", metavar="OUT.h5", type=Path,
+        help="continue the run of CASE that wrote this results file, from its last "
+        "complete frame, writing on into it (the same steps as a run that never stopped)",
+    )
     run.add_argument("-q", "--quiet", action="store_true", help="do not show the progress bar")
 
     info = commands.add_parser(
@@ -268,9 +273,13 @@ def _animate(args) -> None:
 def _cmd_run(args) -> int:
     from .simulation import run
 
-    out = args.output or Path(Path(args.case).stem + ".h5")
+    if args.restart and args.output and args.output != args.restart:
+        print(f"{PROG}: --restart continues writing into the file it reads; leave out -o "
+              "or give the same file", file=sys.stderr)
+        return 1
+    out = args.restart or args.output or Path(Path(args.case).stem + ".h5")
     try:
-        with run(args.case, out=out, progress=not args.quiet) as results:
+        with run(args.case, out=out, progress=not args.quiet, restart=bool(args.restart)) as results:
             print(f"results written to {out} ({len(results)} frames, "
                   f"t = {results.times[-1]:.6g}, status: {results.status})")
     except SimulationError:

@@ -42,6 +42,10 @@ class Simulation:
         :meth:`close`) or the path of a case file.
     out:
         Path of the HDF5 results file, or ``None`` for no output file.
+    restart:
+        Continue the run of this case that wrote *out*, from the last
+        complete frame of *out*, writing on into it: the steps are those of
+        a run that never stopped, bit for bit (``sphsim --restart``).
 
     The solver writes frame 0 on creation and further frames when due.
     Always :meth:`close` the simulation (or use it as a context manager):
@@ -50,7 +54,7 @@ class Simulation:
     the failure) and :class:`SimulationError` is raised.
     """
 
-    def __init__(self, case_or_path, out=None):
+    def __init__(self, case_or_path, out=None, restart: bool = False):
         self._handle = None
         self._tmpdir = None
         self._failed = False
@@ -63,9 +67,15 @@ class Simulation:
             if not self.case_path.is_file():
                 raise CaseError(f"case file not found: {self.case_path}")
         self.out = None if out is None else Path(out)
-        handle, status, message = api.api_create(
-            str(self.case_path), "" if out is None else os.fspath(out)
-        )
+        if restart:
+            if out is None:
+                self._cleanup()
+                raise CaseError("restart needs the results file to continue (out=...)")
+            handle, status, message = api.api_restart(str(self.case_path), os.fspath(out))
+        else:
+            handle, status, message = api.api_create(
+                str(self.case_path), "" if out is None else os.fspath(out)
+            )
         if status != 0:
             if int(handle) > 0:  # a handle was allocated: release it, record the failure
                 api.api_finish(handle)
@@ -273,8 +283,11 @@ def _clock(seconds: float) -> str:
     return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
-def run(case_or_path, out=None, progress: bool = False) -> Results:
+def run(case_or_path, out=None, progress: bool = False, restart: bool = False) -> Results:
     """Run a case to its end and return its :class:`Results`.
+
+    With *restart*, continue the run that wrote *out* from its last complete
+    frame instead of starting afresh (see :class:`Simulation`).
 
     When *out* is ``None`` the results go to ``results.h5`` in a new
     temporary directory (``tempfile.mkdtemp``) that is **not** deleted; its
@@ -283,6 +296,6 @@ def run(case_or_path, out=None, progress: bool = False) -> Results:
     """
     if out is None:
         out = Path(tempfile.mkdtemp(prefix="pysph_run_")) / "results.h5"
-    with Simulation(case_or_path, out=out) as sim:
+    with Simulation(case_or_path, out=out, restart=restart) as sim:
         sim.run_to_end(progress=progress)
     return Results(out)

@@ -2,6 +2,8 @@
 results file and takes exactly the steps of a run that never stopped (every frame bitwise
 equal), through global searches, wall openings, particle removal and a killed process."""
 import os
+import sys
+from pathlib import Path
 import signal
 import subprocess
 import time
@@ -107,7 +109,7 @@ def test_restart_through_an_opening_and_removal_is_bitwise_the_uninterrupted_run
     a, b = stopped_then_resumed(tmp_path, hopper_case, stop_at=150)
     common = assert_same_frames(a, b)
     with h5py.File(a) as fa, h5py.File(b) as fb:
-        assert fb["run"].attrs["status"] == b"completed" or fb["run"].attrs["status"] == "completed"
+        assert "completed" in str(fb["run"].attrs["status"])
         last = f"Step#{len([k for k in fa if k.startswith('Step#')]) - 1}"
         # material left through the opened gate, the same mass in both runs
         assert fa[last].attrs["RemovedMass"] > 0.0
@@ -164,9 +166,16 @@ def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
 def test_restart_with_another_case_is_refused(tmp_path):
     hopper = hopper_case(tmp_path / "hopper.nml", n_steps=20)
     run_sphsim(hopper, "-o", tmp_path / "b.h5", "-q", check=True)
+    before = frames_by_step(tmp_path / "b.h5")
     other = run_sphsim(CASES / "shock_tube.nml", "--restart", tmp_path / "b.h5")
     assert other.returncode == 2
     assert "different case" in other.stderr and "b.h5" in other.stderr
+    # the refused file is as it was: its frames and its run record
+    after = frames_by_step(tmp_path / "b.h5")
+    assert sorted(before) == sorted(after)
+    with h5py.File(tmp_path / "b.h5") as f:
+        assert f["run"].attrs["steps"] == 20
+        assert "completed" in str(f["run"].attrs["status"])
 
 
 def test_restart_needs_a_results_file_with_a_record(tmp_path):
@@ -181,3 +190,21 @@ def test_restart_needs_a_results_file_with_a_record(tmp_path):
     assert "cannot open" in missing.stderr
     both = run_sphsim(hopper_case(tmp_path / "hopper.nml"), "--restart", plain, "-o", tmp_path / "x.h5")
     assert both.returncode == 1
+
+
+def test_python_and_cli_restart_continue_the_same_way(tmp_path):
+    from pysph_fortran import run
+
+    full = hopper_case(tmp_path / "full.nml", t_end=0.06)
+    stopped = hopper_case(tmp_path / "stopped.nml", t_end=0.06, n_steps=300)
+    run_sphsim(full, "-o", tmp_path / "a.h5", "-q", check=True, threads=1)
+    for name in ("py.h5", "cli.h5"):
+        run_sphsim(stopped, "-o", tmp_path / name, "-q", check=True, threads=1)
+    with run(full, out=tmp_path / "py.h5", restart=True) as results:
+        assert results.status == "completed"
+    assert_same_frames(tmp_path / "a.h5", tmp_path / "py.h5")
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    cli = subprocess.run([str(Path(sys.executable).parent / "pysph-fortran"), "run", str(full), "--restart",
+                          str(tmp_path / "cli.h5"), "-q"], capture_output=True, text=True, env=env)
+    assert cli.returncode == 0, cli.stderr
+    assert_same_frames(tmp_path / "a.h5", tmp_path / "cli.h5")

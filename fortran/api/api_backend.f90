@@ -4,7 +4,7 @@ module api_backend
   use kinds, only: dp
   use errors, only: error_t, status_ok, status_case_error
   use simulation, only: simulation_t, simulation_init, simulation_advance, simulation_finish, &
-    simulation_field, simulation_synchronise, simulation_is_finished, field_names
+    simulation_field, simulation_synchronise, simulation_is_finished, field_names, simulation_restart
   use simulation_handles, only: new_handle, get_simulation, free_handle, valid_handle
   use case_type, only: case_t
   use case_reader, only: read_case
@@ -35,8 +35,10 @@ module api_backend
 
 contains
 
-  subroutine backend_create(case_path, out_path, handle, status, message)
+  !> A new simulation of a case (restart: continuing the run that wrote out_path).
+  subroutine backend_create(case_path, out_path, restart, handle, status, message)
     character(len=*), intent(in) :: case_path, out_path
+    logical, intent(in) :: restart
     integer, intent(out) :: handle, status
     character(len=message_length), intent(out) :: message
     type(error_t), allocatable :: error
@@ -44,7 +46,11 @@ contains
 
     handle = new_handle()
     sim => get_simulation(handle)
-    call simulation_init(sim, case_path, out_path, error)
+    if (restart) then
+      call simulation_restart(sim, case_path, out_path, error)
+    else
+      call simulation_init(sim, case_path, out_path, error)
+    end if
     call report(error, status, message)
     if (status /= status_ok) then
       ! Close what was opened; the failure is recorded in the file where there is one.

@@ -11,7 +11,7 @@ module pysph_api
     backend_pair_gradient_row, backend_midpoint_approach
   implicit none
   private
-  public :: api_create, api_check_case, api_advance, api_finish, api_info, api_get_field
+  public :: api_create, api_restart, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
   public :: api_time_search, api_time_resort, api_field_names, api_material_point, api_krieg_point
   public :: api_drucker_prager_point, api_pair_kernel_row, api_time_phases, api_pair_gradient_row
@@ -24,8 +24,17 @@ contains
     character(len=*), intent(in) :: case_path, out_path
     integer, intent(out) :: handle, status
     character(len=2048), intent(out) :: message
-    call backend_create(case_path, out_path, handle, status, message)
+    call backend_create(case_path, out_path, .false., handle, status, message)
   end subroutine api_create
+
+  !> Continue the run of a case that wrote results_path, from its last complete frame, writing
+  !> on into the same file (sphsim --restart).
+  subroutine api_restart(case_path, results_path, handle, status, message)
+    character(len=*), intent(in) :: case_path, results_path
+    integer, intent(out) :: handle, status
+    character(len=2048), intent(out) :: message
+    call backend_create(case_path, results_path, .true., handle, status, message)
+  end subroutine api_restart
 
   !> Read and validate a case file without running it.
   subroutine api_check_case(case_path, status, message)

@@ -138,9 +138,12 @@ contains
     if (allocated(error)) return
     call h5part_open_existing(sim%output, results_path, error)
     if (allocated(error)) return
-    sim%has_output = .true.
     call restart_read(sim%output%file_id, results_path, scalars, sim%p, sim%search, sim%reference, error)
-    if (allocated(error)) return
+    if (allocated(error)) then
+      call h5part_close(sim%output)   ! untouched: its run record still tells how it ended
+      return
+    end if
+    sim%has_output = .true.
     sim%time = scalars%time
     sim%dt = scalars%dt
     sim%dt_previous = scalars%dt_previous
