@@ -37,6 +37,7 @@ from pathlib import Path
 
 from .case import Case
 from .errors import CaseError, load_api, raise_for_status
+from .materials import models_where
 
 __all__ = ["advise", "format_advice", "calibration_from_benchmarks", "FALLBACK_CALIBRATION",
            "estimate_seconds", "neighbours_per_particle"]
@@ -524,9 +525,6 @@ def _one_dimensional_form(case: Case):
 
 # -- warnings --------------------------------------------------------------------------------
 
-_STRENGTH_MODELS = ("elastic", "von_mises", "drucker_prager", "krieg")
-
-
 def _warnings(case: Case, current: dict) -> list[str]:
     """Settings that cost time or change the answer without the case needing them."""
     found = []
@@ -548,7 +546,7 @@ def _warnings(case: Case, current: dict) -> list[str]:
             f"option): about {direct_one:.3g} s more on one thread "
             f"({(base + direct_one) / base:.1f} x the run time without it)")
     models = {str(m.get("model", "")) for m in case.materials}
-    strength = any(m in _STRENGTH_MODELS for m in models)
+    strength = any(m in models_where(strength=True) for m in models)
     if not strength and float(sph.get("artificial_stress", 0) or 0) > 0:
         found.append("artificial_stress acts on the stress of solids (tensile instability); this case "
                      "has only gas, so the solver ignores it")

@@ -30,6 +30,7 @@ import re
 
 import numpy as np
 
+from .materials import models_where
 from .results import Results
 
 __all__ = ["classify", "pieces", "total_energy", "SOLVER_FAILURES", "VERSION"]
@@ -41,7 +42,6 @@ VERSION = 2
 SOLVER_FAILURES = (("non-finite", "non-finite value"), ("invalid value", "non-finite value"),
                    ("time step", "time step collapse"), ("collapse", "time step collapse"))
 _SUPPORT = {"cubic_spline": 2.0, "quintic_spline": 3.0, "wendland_c2": 2.0}
-_SOLIDS = ("elastic", "von_mises")
 
 
 def _vector(frame: dict, prefix: str, dim: int) -> np.ndarray:
@@ -153,7 +153,7 @@ def classify(results: Results, energy_bound: float = 0.1, case=None) -> dict:
                     + g * height * np.sum(first["mass"][real0]))
 
     solid = case is not None and case.materials and all(
-        str(m.get("model", "")).lower() in _SOLIDS for m in case.materials)
+        str(m.get("model", "")).lower() in models_where(strength=True, granular=False) for m in case.materials)
     support = _SUPPORT.get(str((case.sph if case is not None else {}).get("kernel", "cubic_spline")), 2.0)
     pieces0 = _material_pieces(first, dim, support) if solid else 0
 

@@ -6,6 +6,7 @@ py.install_sources(
   'element.py',
   'errors.py',
   'failures.py',
+  'materials.py',
   'metrics.py',
   'plot.py',
   'results.py',

@@ -18,16 +18,17 @@ module api_backend
   use kinds, only: i8
   use pair_list, only: pair_list_t
   use stress_tensor, only: jaumann_rate
-  use von_mises, only: von_mises_return
   use elastic_solid, only: elastic_pressure
-  use krieg, only: krieg_pressure, krieg_return
-  use drucker_prager, only: drucker_prager_return
+  use material_models, only: material_settings_t, material_point_update, model_traits, model_count, &
+    model_elastic, model_von_mises, model_drucker_prager, model_krieg
+  use material_traits, only: material_traits_t
   use forces, only: limited_midpoint_approach
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field
   public :: backend_describe, backend_kernel, backend_threads, backend_find_pairs, backend_check_pairs
-  public :: backend_time_search, backend_time_resort, backend_field_names, backend_material_point
+  public :: backend_time_search, backend_time_resort, backend_field_names, backend_material_point, &
+    backend_material_traits
   public :: backend_krieg_point, backend_drucker_prager_point, backend_pair_kernel_row, backend_time_phases
   public :: backend_pair_gradient_row, backend_midpoint_approach
 
@@ -527,9 +528,24 @@ contains
     status = status_ok
   end subroutine backend_field_names
 
-  !> Drive one material point along a path of velocity gradients, with the same point routines
-  !> as the solver (Jaumann rate, return mapping, pressure): explicit steps of dt, density from
-  !> d(rho)/dt = -rho tr(L). model 'elastic' or 'von_mises'.
+  !> Drive one material point along a path of velocity gradients with the solver's own point
+  !> update (material_models: material_point_update, which its return mapping calls): the
+  !> Jaumann rate for the deviator with explicit steps of dt, eps_v integrated from -tr(L), then
+  !> the model's update. The drivers below differ only in the settings they are given and what
+  !> they return.
+  pure subroutine drive_point(material, dt, velocity_gradients, s, eps_v, history, strain, pressure, k)
+    type(material_settings_t), intent(in) :: material
+    real(dp), intent(in) :: dt, velocity_gradients(:, :, :)
+    real(dp), intent(inout) :: s(6), eps_v, history, strain, pressure
+    integer, intent(in) :: k
+
+    s = s + dt * jaumann_rate(material%shear_modulus, s, velocity_gradients(:, :, k))
+    eps_v = eps_v - dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k))
+    call material_point_update(material, eps_v, s, history, strain, pressure)
+  end subroutine drive_point
+
+  !> model 'elastic' or 'von_mises': the density from d(rho)/dt = -rho tr(L), and the pressure
+  !> from it.
   subroutine backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
       velocity_gradients, stress, pressure, plastic_strain, status)
     character(len=*), intent(in) :: model
@@ -537,20 +553,32 @@ contains
     real(dp), intent(in) :: velocity_gradients(:, :, :)
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:)
     integer, intent(out) :: status
-    real(dp) :: s(6), rho, strain
+    type(material_settings_t) :: material
+    real(dp) :: s(6), rho, strain, eps_v, history, p
     integer :: k
 
     status = status_ok
-    if (model /= 'elastic' .and. model /= 'von_mises') then
+    select case (model)
+    case ('elastic')
+      material%model = model_elastic
+    case ('von_mises')
+      material%model = model_von_mises
+    case default
       status = status_case_error
       return
-    end if
+    end select
+    material%bulk_modulus = bulk_modulus
+    material%shear_modulus = shear_modulus
+    material%reference_density = reference_density
+    material%von_mises%yield_stress = yield_stress
     s = 0.0_dp
     rho = reference_density
     strain = 0.0_dp
+    eps_v = 0.0_dp
+    history = 0.0_dp
+    p = 0.0_dp
     do k = 1, size(velocity_gradients, 3)
-      s = s + dt * jaumann_rate(shear_modulus, s, velocity_gradients(:, :, k))
-      if (model == 'von_mises') call von_mises_return(shear_modulus, yield_stress, s, strain)
+      call drive_point(material, dt, velocity_gradients, s, eps_v, history, strain, p, k)
       rho = rho * exp(-dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k)))
       stress(:, k) = s
       pressure(k) = elastic_pressure(bulk_modulus, reference_density, rho)
@@ -558,15 +586,16 @@ contains
     end do
   end subroutine backend_material_point
 
-  !> A Krieg material point along velocity gradients: the Jaumann rate with G for the deviator,
-  !> eps_v = ln(rho/rho0) integrated from -tr(L), then pressure and return (krieg module).
+  !> A Krieg material point: eps_v = ln(rho/rho0) integrated from -tr(L), pressure from the
+  !> loading curve, return to the J2 = a0 + a1 p + a2 p^2 surface.
   subroutine backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
       curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, dt
     real(dp), intent(in) :: curve_strain(:), curve_pressure(:), velocity_gradients(:, :, :)
     real(dp), intent(out) :: stress(:, :), pressure(:), volumetric_strain(:)
     integer, intent(out) :: status
-    real(dp) :: s(6), eps_v, eps_max, p
+    type(material_settings_t) :: material
+    real(dp) :: s(6), eps_v, eps_max, p, strain
     integer :: k
 
     status = status_ok
@@ -574,23 +603,30 @@ contains
       status = status_case_error
       return
     end if
+    material%model = model_krieg
+    material%bulk_modulus = bulk_modulus
+    material%shear_modulus = shear_modulus
+    material%krieg%yield_a0 = a0
+    material%krieg%yield_a1 = a1
+    material%krieg%yield_a2 = a2
+    material%krieg%pressure_cutoff = pressure_cutoff
+    material%krieg%loading_strain = curve_strain
+    material%krieg%loading_pressure = curve_pressure
     s = 0.0_dp
     eps_v = 0.0_dp
     eps_max = 0.0_dp
+    strain = 0.0_dp
+    p = 0.0_dp
     do k = 1, size(velocity_gradients, 3)
-      s = s + dt * jaumann_rate(shear_modulus, s, velocity_gradients(:, :, k))
-      eps_v = eps_v - dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k))
-      call krieg_pressure(bulk_modulus, curve_strain, curve_pressure, eps_v, eps_max, p)
-      call krieg_return(a0, a1, a2, pressure_cutoff, p, s)
+      call drive_point(material, dt, velocity_gradients, s, eps_v, eps_max, strain, p, k)
       stress(:, k) = s
       pressure(k) = p
       volumetric_strain(k) = eps_v
     end do
   end subroutine backend_krieg_point
 
-  !> A Drucker-Prager material point along velocity gradients, integrated as the solver does:
-  !> the deviator by the Jaumann rate with G, eps_v from -tr(L), p = K (eps_v - eps_v^p), then
-  !> the return mapping (drucker_prager module). Tension positive stress = s - p I.
+  !> A Drucker-Prager material point: p = K (eps_v - eps_v^p), then the return to the cone.
+  !> Tension positive stress = s - p I.
   subroutine backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
       velocity_gradients, tension_cracking, stress, pressure, plastic_strain, plastic_volume, status)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
@@ -598,6 +634,7 @@ contains
     logical, intent(in) :: tension_cracking
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:), plastic_volume(:)
     integer, intent(out) :: status
+    type(material_settings_t) :: material
     real(dp) :: s(6), eps_v, eps_p, p, strain
     integer :: step
 
@@ -606,23 +643,47 @@ contains
       status = status_case_error
       return
     end if
+    material%model = model_drucker_prager
+    material%bulk_modulus = bulk_modulus
+    material%shear_modulus = shear_modulus
+    material%drucker_prager%alpha = alpha
+    material%drucker_prager%k = k
+    material%drucker_prager%alpha_psi = alpha_psi
+    material%drucker_prager%tension_cracking = tension_cracking
     s = 0.0_dp
     eps_v = 0.0_dp
     eps_p = 0.0_dp
     strain = 0.0_dp
+    p = 0.0_dp
     do step = 1, size(velocity_gradients, 3)
-      s = s + dt * jaumann_rate(shear_modulus, s, velocity_gradients(:, :, step))
-      eps_v = eps_v - dt * (velocity_gradients(1, 1, step) + velocity_gradients(2, 2, step) + &
-        velocity_gradients(3, 3, step))
-      p = bulk_modulus * (eps_v - eps_p)
-      call drucker_prager_return(bulk_modulus, shear_modulus, alpha, k, alpha_psi, p, s, eps_p, strain, &
-        tension_cracking)
+      call drive_point(material, dt, velocity_gradients, s, eps_v, eps_p, strain, p, step)
       stress(:, step) = s
       pressure(step) = p
       plastic_strain(step) = strain
       plastic_volume(step) = eps_p
     end do
   end subroutine backend_drucker_prager_point
+
+  !> The traits of material model number `index` (1 to model_count; 0 = how many there are),
+  !> so that Python asks the compiled code what a model is.
+  subroutine backend_material_traits(index, name, count, strength, volumetric, granular, loading_curve, &
+      n_history, plastic)
+    integer, intent(in) :: index
+    character(len=16), intent(out) :: name
+    integer, intent(out) :: count, n_history
+    logical, intent(out) :: strength, volumetric, granular, loading_curve, plastic
+    type(material_traits_t) :: traits
+
+    count = model_count
+    traits = model_traits(index)
+    name = traits%name
+    strength = traits%strength
+    volumetric = traits%volumetric
+    granular = traits%granular
+    loading_curve = traits%loading_curve
+    n_history = traits%n_history
+    plastic = traits%plastic
+  end subroutine backend_material_traits
 
   subroutine backend_threads(threads)
     !$ use omp_lib, only: omp_get_max_threads

@@ -7,13 +7,14 @@ module pysph_api
   use api_backend, only: backend_create, backend_check_case, backend_advance, backend_finish, &
     backend_info, backend_get_field, backend_describe, backend_kernel, backend_threads, backend_find_pairs, &
     backend_check_pairs, backend_time_search, backend_time_resort, backend_field_names, backend_material_point, &
+    backend_material_traits, &
     backend_krieg_point, backend_drucker_prager_point, backend_pair_kernel_row, backend_time_phases, &
     backend_pair_gradient_row, backend_midpoint_approach
   implicit none
   private
   public :: api_create, api_restart, api_check_case, api_advance, api_finish, api_info, api_get_field
   public :: api_describe, api_kernel, api_kernel_values, api_threads, api_find_pairs, api_check_pairs
-  public :: api_time_search, api_time_resort, api_field_names, api_material_point, api_krieg_point
+  public :: api_time_search, api_time_resort, api_field_names, api_material_traits, api_material_point, api_krieg_point
   public :: api_drucker_prager_point, api_pair_kernel_row, api_time_phases, api_pair_gradient_row
   public :: api_midpoint_approach
 
@@ -221,6 +222,19 @@ contains
 
   !> Names of the real per-particle fields of a simulation (blank-separated); id, type and
   !> material come on top as integers.
+  !> The traits of material model number `index` (1 to count; count is returned for any index):
+  !> its name, whether it is a solid (strength), its pressure follows the volumetric strain,
+  !> it is granular, needs a loading curve, its history size, and whether it is plastic.
+  subroutine api_material_traits(index, name, count, strength, volumetric, granular, loading_curve, &
+      n_history, plastic)
+    integer, intent(in) :: index
+    character(len=16), intent(out) :: name
+    integer, intent(out) :: count, n_history
+    logical, intent(out) :: strength, volumetric, granular, loading_curve, plastic
+    call backend_material_traits(index, name, count, strength, volumetric, granular, loading_curve, n_history, &
+      plastic)
+  end subroutine api_material_traits
+
   subroutine api_field_names(handle, names, status)
     integer, intent(in) :: handle
     character(len=2048), intent(out) :: names

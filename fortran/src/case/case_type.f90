@@ -4,6 +4,8 @@ module case_type
   use kinds, only: dp
   use kernel, only: kernel_cubic_spline
   use neighbour_search, only: search_settings_t
+  use parameters, only: resolved_param_t
+  use material_models, only: material_settings_t
   implicit none
   private
   public :: case_t, run_settings_t, sph_settings_t, material_settings_t, generator_settings_t
@@ -11,14 +13,12 @@ module case_type
   public :: density_summation, density_continuity
   public :: correction_none, correction_linear, correction_quadratic
   public :: formulation_updated, formulation_total_lagrangian
-  public :: model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg, wall_settings_t
+  public :: wall_settings_t
   public :: shape_line, shape_rectangle, shape_box, shape_disc, shape_cylinder, shape_file, shape_segment
 
   integer, parameter :: density_summation = 1, density_continuity = 2
   integer, parameter :: correction_none = 0, correction_linear = 1, correction_quadratic = 2
   integer, parameter :: formulation_updated = 1, formulation_total_lagrangian = 2
-  integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
-  integer, parameter :: model_drucker_prager = 4, model_krieg = 5
   integer, parameter :: shape_line = 1, shape_rectangle = 2, shape_box = 3
   integer, parameter :: shape_disc = 4, shape_cylinder = 5, shape_file = 6, shape_segment = 7
 
@@ -62,26 +62,6 @@ module case_type
     integer :: density_filter_interval = 0
   end type sph_settings_t
 
-  type :: material_settings_t
-    integer :: id = 1
-    integer :: model = model_ideal_gas
-    real(dp) :: gamma = 1.4_dp
-    real(dp) :: reference_density = 0.0_dp
-    real(dp) :: bulk_modulus = 0.0_dp
-    real(dp) :: shear_modulus = 0.0_dp
-    real(dp) :: yield_stress = 0.0_dp
-    ! drucker_prager: f = sqrt(J2) + alpha I1 - k; alpha_psi of the plastic potential
-    real(dp) :: dp_alpha = 0.0_dp, dp_k = 0.0_dp, dp_alpha_psi = 0.0_dp
-    ! krieg: J2 yield a0 + a1 p + a2 p^2, or a tabulated von Mises yield stress against p;
-    ! loading curve p(eps_v); tension cut-off
-    real(dp) :: yield_a0 = 0.0_dp, yield_a1 = 0.0_dp, yield_a2 = 0.0_dp
-    real(dp), allocatable :: yield_pressure(:), yield_curve(:)
-    real(dp), allocatable :: loading_strain(:), loading_pressure(:)
-    real(dp) :: pressure_cutoff = 0.0_dp
-    real(dp) :: separation_density = 0.0_dp   !< granular: below it no stress (lost contact)
-    logical :: tension_cracking = .true.      !< drucker_prager: past the apex, back to the apex
-  end type material_settings_t
-
   !> A rigid frictionless plane: particles see their mirror images across it.
   type :: wall_settings_t
     real(dp) :: point(3) = 0.0_dp
@@ -118,14 +98,6 @@ module case_type
     integer :: wall_facing = 0
     logical :: rings = .false.            !< disc/cylinder: concentric rings instead of a lattice
   end type generator_settings_t
-
-  !> A parameter as resolved (given or defaulted), recorded in the results file.
-  type :: resolved_param_t
-    character(len=:), allocatable :: key     !< 'run.dimension', 'particles(2).spacing'
-    integer :: kind = 0                      !< parameters%kind_*
-    character(len=:), allocatable :: text    !< value for strings
-    real(dp), allocatable :: values(:)       !< value(s) for numbers and logicals (1/0)
-  end type resolved_param_t
 
   type :: case_t
     character(len=:), allocatable :: path

@@ -8,6 +8,7 @@ module parameters
   private
   public :: param_def_t, parameter_table, find_parameter, describe_parameters, known_groups, allowed_text
   public :: kind_real, kind_integer, kind_string, kind_logical, kind_real_vector, kind_real_list
+  public :: resolved_param_t
 
   integer, parameter :: kind_real = 1
   integer, parameter :: kind_integer = 2
@@ -31,6 +32,14 @@ module parameters
     character(len=:), allocatable :: choices   !< '|'-separated allowed strings; '' = any
     character(len=:), allocatable :: help
   end type param_def_t
+
+  !> A parameter as resolved (given or defaulted), recorded in the results file.
+  type :: resolved_param_t
+    character(len=:), allocatable :: key     !< 'run.dimension', 'particles(2).spacing'
+    integer :: kind = 0                      !< kind_*
+    character(len=:), allocatable :: text    !< value for strings
+    real(dp), allocatable :: values(:)       !< value(s) for numbers and logicals (1/0)
+  end type resolved_param_t
 
 contains
 

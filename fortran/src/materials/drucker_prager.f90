@@ -25,12 +25,87 @@
 !> eps_v^p takes up the change of p; the equivalent plastic strain grows by d_lambda / sqrt(3).
 module drucker_prager
   use kinds, only: dp
+  use errors, only: error_t, fatal_error, status_case_error
+  use strings, only: to_text
   use stress_tensor, only: second_invariant
+  use group_reader, only: group_reader_t, check_parameters_for, has_entry, entry_line, where
+  use material_traits, only: material_traits_t
   implicit none
   private
-  public :: plane_strain_constants, drucker_prager_return
+  public :: plane_strain_constants, drucker_prager_return, drucker_prager_settings_t, read_drucker_prager, &
+    drucker_prager_update, drucker_prager_traits, drucker_prager_parameters
+
+  !> f = sqrt(J2) + alpha I1 - k; alpha_psi of the plastic potential
+  type :: drucker_prager_settings_t
+    real(dp) :: alpha = 0.0_dp, k = 0.0_dp, alpha_psi = 0.0_dp
+    logical :: tension_cracking = .true.      !< past the apex, back to the apex
+  end type drucker_prager_settings_t
+
+  type(material_traits_t), parameter :: drucker_prager_traits = material_traits_t(name='drucker_prager', &
+    strength=.true., volumetric=.true., granular=.true., n_history=1, plastic=.true.)
+
+  !> The parameters of the model besides the elastic constants and the granular separation.
+  character(len=24), parameter :: drucker_prager_parameters(6) = [character(len=24) :: 'friction_angle', &
+    'cohesion', 'dilatancy_angle', 'dp_alpha', 'dp_k', 'tension_cracking']
 
 contains
+
+  !> alpha and k directly, or from friction angle and cohesion (plane-strain fit, Bui et al. 2008).
+  subroutine read_drucker_prager(context, settings, error)
+    type(group_reader_t), intent(inout) :: context
+    type(drucker_prager_settings_t), intent(out) :: settings
+    type(error_t), allocatable, intent(out) :: error
+    real(dp), parameter :: degree = acos(-1.0_dp) / 180.0_dp
+    real(dp) :: angle, cohesion, ignored
+
+    if (has_entry(context, 'dp_alpha') .or. has_entry(context, 'dp_k')) then
+      call check_parameters_for(context, 'dp_alpha with dp_k', [character(len=16) :: 'dp_alpha', 'dp_k'], &
+        [character(len=16) :: 'friction_angle', 'cohesion'], error)
+      if (allocated(error)) return
+      call context%get('dp_alpha', settings%alpha, error)
+      if (allocated(error)) return
+      call context%get('dp_k', settings%k, error)
+      if (allocated(error)) return
+    else
+      call check_parameters_for(context, "model 'drucker_prager'", [character(len=16) :: 'friction_angle'], &
+        [character(len=16) ::], error)
+      if (allocated(error)) return
+      call context%get('friction_angle', angle, error)
+      if (allocated(error)) return
+      call context%get('cohesion', cohesion, error)
+      if (allocated(error)) return
+      call plane_strain_constants(angle * degree, cohesion, settings%alpha, settings%k)
+    end if
+    call context%get('dilatancy_angle', angle, error)
+    if (allocated(error)) return
+    call plane_strain_constants(angle * degree, 0.0_dp, settings%alpha_psi, ignored)
+    if (settings%alpha_psi > settings%alpha) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'dilatancy_angle')) // &
+        '&material: the dilatancy angle must not exceed the friction angle (alpha_psi = ' // &
+        to_text(settings%alpha_psi) // ' > alpha = ' // to_text(settings%alpha) // ')')
+      return
+    end if
+    if (settings%alpha <= 0.0_dp .and. settings%k <= 0.0_dp) then
+      call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+        '&material: drucker_prager with alpha = 0 and k = 0 has no strength at all; give a friction angle ' // &
+        'or a cohesion')
+      return
+    end if
+    call context%get('tension_cracking', settings%tension_cracking, error)
+  end subroutine read_drucker_prager
+
+  !> The point update of the solver's return mapping: p = K (eps_v - eps_v^p) from the
+  !> volumetric strain and its plastic part (history), then the return to the cone.
+  pure subroutine drucker_prager_update(settings, bulk_modulus, shear_modulus, eps_v, history, s, strain, pressure)
+    type(drucker_prager_settings_t), intent(in) :: settings
+    real(dp), intent(in) :: bulk_modulus, shear_modulus, eps_v
+    real(dp), intent(inout) :: history, s(6), strain
+    real(dp), intent(out) :: pressure
+
+    pressure = bulk_modulus * (eps_v - history)
+    call drucker_prager_return(bulk_modulus, shear_modulus, settings%alpha, settings%k, settings%alpha_psi, &
+      pressure, s, history, strain, settings%tension_cracking)
+  end subroutine drucker_prager_update
 
   !> alpha and k of the plane-strain fit from an angle (radians) and a cohesion.
   pure subroutine plane_strain_constants(angle, cohesion, alpha, k)

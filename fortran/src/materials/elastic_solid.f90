@@ -5,9 +5,12 @@
 !> Sound speed c = sqrt((K + 4G/3)/rho), the longitudinal wave speed, for the time step.
 module elastic_solid
   use kinds, only: dp
+  use material_traits, only: material_traits_t
   implicit none
   private
-  public :: elastic_pressure, elastic_sound_speed
+  public :: elastic_pressure, elastic_sound_speed, elastic_traits
+
+  type(material_traits_t), parameter :: elastic_traits = material_traits_t(name='elastic', strength=.true.)
 
 contains
 

@@ -10,12 +10,115 @@
 !> The deviator itself follows the Jaumann rate with the shear modulus G (stress_tensor).
 module krieg
   use kinds, only: dp
-  use stress_tensor, only: second_invariant
+  use errors, only: error_t, fatal_error, status_case_error
+  use strings, only: to_text
+  use stress_tensor, only: second_invariant, von_mises_stress
+  use group_reader, only: group_reader_t, check_parameters_for, check_table, has_entry, entry_line, where
+  use material_traits, only: material_traits_t
   implicit none
   private
-  public :: krieg_pressure, krieg_return
+  public :: krieg_pressure, krieg_return, krieg_settings_t, read_krieg, krieg_update, krieg_traits, krieg_parameters
+
+  !> J2 yield a0 + a1 p + a2 p^2, or a tabulated von Mises yield stress against p; the loading
+  !> curve p(eps_v); the tension cut-off
+  type :: krieg_settings_t
+    real(dp) :: yield_a0 = 0.0_dp, yield_a1 = 0.0_dp, yield_a2 = 0.0_dp
+    real(dp), allocatable :: yield_pressure(:), yield_curve(:)
+    real(dp), allocatable :: loading_strain(:), loading_pressure(:)
+    real(dp) :: pressure_cutoff = 0.0_dp
+  end type krieg_settings_t
+
+  type(material_traits_t), parameter :: krieg_traits = material_traits_t(name='krieg', strength=.true., &
+    volumetric=.true., granular=.true., loading_curve=.true., n_history=1, plastic=.true.)
+
+  !> The parameters of the model besides the elastic constants and the granular separation.
+  character(len=24), parameter :: krieg_parameters(8) = [character(len=24) :: 'yield_a0', 'yield_a1', &
+    'yield_a2', 'yield_pressure', 'yield_curve', 'loading_strain', 'loading_pressure', 'pressure_cutoff']
 
 contains
+
+  !> Loading curve and yield surface of the Krieg model, checked for physical sense.
+  subroutine read_krieg(context, settings, error)
+    type(group_reader_t), intent(inout) :: context
+    type(krieg_settings_t), intent(out) :: settings
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: p_top, j2
+
+    call check_parameters_for(context, "model 'krieg'", [character(len=16) :: 'loading_strain', &
+      'loading_pressure'], [character(len=16) ::], error)
+    if (allocated(error)) return
+    call context%get('loading_strain', settings%loading_strain, error)
+    if (allocated(error)) return
+    call context%get('loading_pressure', settings%loading_pressure, error)
+    if (allocated(error)) return
+    call check_table(context, 'loading_strain', settings%loading_strain, 'loading_pressure', &
+      settings%loading_pressure, .true., error)
+    if (allocated(error)) return
+    if (settings%loading_strain(1) < 0.0_dp .or. settings%loading_pressure(1) < 0.0_dp) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'loading_strain')) // &
+        '&material: the loading curve must start at a strain and pressure >= 0 (compression positive)')
+      return
+    end if
+    call context%get('pressure_cutoff', settings%pressure_cutoff, error)
+    if (allocated(error)) return
+    if (has_entry(context, 'yield_pressure') .or. has_entry(context, 'yield_curve')) then
+      call check_parameters_for(context, 'a tabulated yield stress', [character(len=16) :: 'yield_pressure', &
+        'yield_curve'], [character(len=16) :: 'yield_a0', 'yield_a1', 'yield_a2'], error)
+      if (allocated(error)) return
+      call context%get('yield_pressure', settings%yield_pressure, error)
+      if (allocated(error)) return
+      call context%get('yield_curve', settings%yield_curve, error)
+      if (allocated(error)) return
+      call check_table(context, 'yield_pressure', settings%yield_pressure, 'yield_curve', settings%yield_curve, &
+        .false., error)
+      if (allocated(error)) return
+      if (any(settings%yield_curve < 0.0_dp)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'yield_curve')) // &
+          '&material: yield_curve must not be negative')
+        return
+      end if
+    else
+      call check_parameters_for(context, "model 'krieg'", [character(len=16) :: 'yield_a0'], &
+        [character(len=16) ::], error)
+      if (allocated(error)) return
+      call context%get('yield_a0', settings%yield_a0, error)
+      if (allocated(error)) return
+      call context%get('yield_a1', settings%yield_a1, error)
+      if (allocated(error)) return
+      call context%get('yield_a2', settings%yield_a2, error)
+      if (allocated(error)) return
+      ! the yield J2 must not go negative between zero pressure and the top of the loading curve
+      p_top = maxval(settings%loading_pressure)
+      j2 = min(settings%yield_a0, settings%yield_a0 + settings%yield_a1 * p_top + settings%yield_a2 * p_top**2)
+      if (settings%yield_a0 < 0.0_dp .or. j2 < 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'yield_a0')) // &
+          '&material: the yield surface J2 = a0 + a1 p + a2 p^2 goes negative between p = 0 and ' // &
+          to_text(p_top) // ' Pa (J2 = ' // to_text(j2) // ')')
+        return
+      end if
+    end if
+  end subroutine read_krieg
+
+  !> The point update of the solver's return mapping: the pressure from the loading curve and
+  !> the largest eps_v reached (history), the return to the yield surface, and the equivalent
+  !> plastic strain grown by the von Mises stress the return took off, over 3 G.
+  pure subroutine krieg_update(settings, bulk_modulus, shear_modulus, eps_v, history, s, strain, pressure)
+    type(krieg_settings_t), intent(in) :: settings
+    real(dp), intent(in) :: bulk_modulus, shear_modulus, eps_v
+    real(dp), intent(inout) :: history, s(6), strain
+    real(dp), intent(out) :: pressure
+    real(dp) :: trial
+
+    call krieg_pressure(bulk_modulus, settings%loading_strain, settings%loading_pressure, eps_v, history, pressure)
+    trial = von_mises_stress(s)
+    if (allocated(settings%yield_pressure)) then
+      call krieg_return(settings%yield_a0, settings%yield_a1, settings%yield_a2, settings%pressure_cutoff, pressure, &
+        s, settings%yield_pressure, settings%yield_curve)
+    else
+      call krieg_return(settings%yield_a0, settings%yield_a1, settings%yield_a2, settings%pressure_cutoff, pressure, s)
+    end if
+    strain = strain + max(trial - von_mises_stress(s), 0.0_dp) / (3.0_dp * shear_modulus)
+  end subroutine krieg_update
 
   !> Pressure at volumetric strain eps_v; eps_max (history) is raised when the curve is followed.
   pure subroutine krieg_pressure(bulk_modulus, curve_strain, curve_pressure, eps_v, eps_max, p)

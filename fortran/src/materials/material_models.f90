@@ -1,45 +1,232 @@
-!> Dispatches each particle to its material's model. A new model is one file and one case line.
+!> The material models behind one dispatch. Each model is a unit of its own (its module owns its
+!> settings, their reading and checks, its point update and its traits); this module holds the
+!> only `select case` over models: reading a &material group, the traits, the equation of state
+!> and the return mapping of every particle. The rest of the solver asks this module, never the
+!> model number. Adding a model: its module, its rows in the parameter table, one code and its
+!> lines in the dispatches here, and its tests.
+!>
 !> Models with a pressure of their own state (Drucker-Prager, Krieg: from the integrated
 !> volumetric strain and history) set the pressure in the return mapping of the predicted state;
 !> the others get it from the density (update_material_state).
 module material_models
   use kinds, only: dp
-  use parallel_config, only: parallel_light, parallel_pairs
-  use case_type, only: material_settings_t, model_ideal_gas, model_elastic, model_von_mises, &
-    model_drucker_prager, model_krieg
+  use errors, only: error_t, fatal_error, status_case_error
+  use strings, only: to_text
+  use parallel_config, only: parallel_light
   use particles, only: particles_t, true_density
-  use ideal_gas, only: ideal_gas_state
-  use elastic_solid, only: elastic_pressure, elastic_sound_speed
-  use von_mises, only: von_mises_return
-  use drucker_prager, only: drucker_prager_return
-  use krieg, only: krieg_pressure, krieg_return
-  use stress_tensor, only: jaumann_rate, von_mises_stress
+  use group_reader, only: group_reader_t, check_parameters_for, only_parameters, has_entry, entry_line, where
+  use material_traits, only: material_traits_t
+  use ideal_gas, only: ideal_gas_state, ideal_gas_settings_t, read_ideal_gas, ideal_gas_traits, ideal_gas_parameters
+  use elastic_solid, only: elastic_pressure, elastic_sound_speed, elastic_traits
+  use von_mises, only: von_mises_return, von_mises_settings_t, read_von_mises, von_mises_traits, &
+    von_mises_parameters
+  use drucker_prager, only: drucker_prager_settings_t, read_drucker_prager, drucker_prager_update, &
+    drucker_prager_traits, drucker_prager_parameters
+  use krieg, only: krieg_settings_t, read_krieg, krieg_update, krieg_traits, krieg_parameters
+  use stress_tensor, only: jaumann_rate
   implicit none
   private
-  public :: update_material_state, stress_rates, return_mapping, has_strength, has_volume_strain
-  public :: n_history_of
+  public :: material_settings_t, read_material, material_traits, model_traits, model_count
+  public :: update_material_state, stress_rates, return_mapping, material_point_update, initial_history
+  public :: has_strength, has_volume_strain, n_history_of
+  public :: model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg
+
+  integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
+  integer, parameter :: model_drucker_prager = 4, model_krieg = 5
+  integer, parameter :: model_count = 5
+
+  !> One &material group: what every model has, and the settings of its own model.
+  type :: material_settings_t
+    integer :: id = 1
+    integer :: model = model_ideal_gas
+    real(dp) :: reference_density = 0.0_dp
+    real(dp) :: bulk_modulus = 0.0_dp
+    real(dp) :: shear_modulus = 0.0_dp
+    real(dp) :: separation_density = 0.0_dp   !< granular: below it no stress (lost contact)
+    type(ideal_gas_settings_t) :: ideal_gas
+    type(von_mises_settings_t) :: von_mises
+    type(drucker_prager_settings_t) :: drucker_prager
+    type(krieg_settings_t) :: krieg
+  end type material_settings_t
+
+  !> Parameters every solid takes: its density and elastic constants.
+  character(len=24), parameter :: elastic_parameters(5) = [character(len=24) :: 'reference_density', &
+    'bulk_modulus', 'shear_modulus', 'youngs_modulus', 'poisson_ratio']
 
 contains
+
+  !> The traits of model code `model` (0 or unknown: none).
+  pure function model_traits(model) result(traits)
+    integer, intent(in) :: model
+    type(material_traits_t) :: traits
+
+    select case (model)
+    case (model_ideal_gas)
+      traits = ideal_gas_traits
+    case (model_elastic)
+      traits = elastic_traits
+    case (model_von_mises)
+      traits = von_mises_traits
+    case (model_drucker_prager)
+      traits = drucker_prager_traits
+    case (model_krieg)
+      traits = krieg_traits
+    case default
+      traits = material_traits_t()
+    end select
+  end function model_traits
+
+  pure function material_traits(material) result(traits)
+    type(material_settings_t), intent(in) :: material
+    type(material_traits_t) :: traits
+    traits = model_traits(material%model)
+  end function material_traits
 
   !> True if the model carries a deviatoric stress.
   elemental logical function has_strength(model)
     integer, intent(in) :: model
-    has_strength = model == model_elastic .or. model == model_von_mises .or. model == model_drucker_prager &
-      .or. model == model_krieg
+    type(material_traits_t) :: traits
+    traits = model_traits(model)
+    has_strength = traits%strength
   end function has_strength
 
   !> True if the model's pressure follows the integrated volumetric strain.
   elemental logical function has_volume_strain(model)
     integer, intent(in) :: model
-    has_volume_strain = model == model_drucker_prager .or. model == model_krieg
+    type(material_traits_t) :: traits
+    traits = model_traits(model)
+    has_volume_strain = traits%volumetric
   end function has_volume_strain
 
-  !> History variables per particle: Drucker-Prager its plastic volumetric strain, Krieg the
-  !> largest volumetric strain reached.
+  !> History variables per particle: the most any material of the case needs (Drucker-Prager
+  !> its plastic volumetric strain, Krieg the largest volumetric strain reached).
   integer function n_history_of(materials) result(n)
     type(material_settings_t), intent(in) :: materials(:)
-    n = merge(1, 0, any(has_volume_strain(materials%model)))
+    integer :: m
+    type(material_traits_t) :: traits
+
+    n = 0
+    do m = 1, size(materials)
+      traits = material_traits(materials(m))
+      n = max(n, traits%n_history)
+    end do
   end function n_history_of
+
+  !> The history a particle starts with at volumetric strain eps_v (Krieg: the largest strain
+  !> reached is at least the initial compaction).
+  pure real(dp) function initial_history(material, eps_v) result(history)
+    type(material_settings_t), intent(in) :: material
+    real(dp), intent(in) :: eps_v
+
+    select case (material%model)
+    case (model_krieg)
+      history = max(eps_v, 0.0_dp)
+    case default
+      history = 0.0_dp
+    end select
+  end function initial_history
+
+  !> One &material group: the model, then what every solid takes, then the model's own
+  !> settings (its module reads and checks them), then the granular separation density.
+  subroutine read_material(context, material, error)
+    type(group_reader_t), intent(inout) :: context
+    type(material_settings_t), intent(out) :: material
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: model, what
+    type(material_traits_t) :: traits
+
+    call context%get('id', material%id, error)
+    if (allocated(error)) return
+    call context%get_choice('model', [model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, &
+      model_krieg], material%model, error, text=model)
+    if (allocated(error)) return
+    what = "model '" // model // "'"
+    traits = material_traits(material)
+    select case (material%model)
+    case (model_ideal_gas)
+      call only_parameters(context, what, ideal_gas_parameters, error)
+      if (.not. allocated(error)) call read_ideal_gas(context, material%ideal_gas, error)
+      return
+    case (model_elastic)
+      call only_parameters(context, what, elastic_parameters, error)
+    case (model_von_mises)
+      call only_parameters(context, what, [elastic_parameters, von_mises_parameters], error)
+      if (.not. allocated(error)) call check_parameters_for(context, what, von_mises_parameters, &
+        [character(len=24) ::], error)
+    case (model_drucker_prager)
+      call only_parameters(context, what, [elastic_parameters, drucker_prager_parameters, &
+        [character(len=24) :: 'separation_density']], error)
+    case (model_krieg)
+      call only_parameters(context, what, [elastic_parameters, krieg_parameters, &
+        [character(len=24) :: 'separation_density']], error)
+    end select
+    if (allocated(error)) return
+    call check_parameters_for(context, what, [character(len=24) :: 'reference_density'], [character(len=24) ::], &
+      error)
+    if (allocated(error)) return
+    call context%get('reference_density', material%reference_density, error)
+    if (allocated(error)) return
+    call read_elastic_constants(context, material, error)
+    if (allocated(error)) return
+    select case (material%model)
+    case (model_von_mises)
+      call read_von_mises(context, material%von_mises, error)
+    case (model_drucker_prager)
+      call read_drucker_prager(context, material%drucker_prager, error)
+    case (model_krieg)
+      call read_krieg(context, material%krieg, error)
+    end select
+    if (allocated(error)) return
+    if (traits%granular) call read_separation(context, material, error)
+  end subroutine read_material
+
+  !> Below the separation density a granular material has lost contact and carries no stress.
+  subroutine read_separation(context, material, error)
+    type(group_reader_t), intent(inout) :: context
+    type(material_settings_t), intent(inout) :: material
+    type(error_t), allocatable, intent(out) :: error
+
+    call context%get('separation_density', material%separation_density, error)
+    if (allocated(error)) return
+    if (material%separation_density >= material%reference_density) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'separation_density')) &
+        // '&material: separation_density = ' // to_text(material%separation_density) // &
+        ' must lie below reference_density = ' // to_text(material%reference_density) // &
+        ' (the material would carry no stress at rest)')
+    end if
+  end subroutine read_separation
+
+  !> K and G directly, or from E and nu: K = E / (3 (1 - 2 nu)), G = E / (2 (1 + nu)).
+  subroutine read_elastic_constants(context, material, error)
+    type(group_reader_t), intent(inout) :: context
+    type(material_settings_t), intent(inout) :: material
+    type(error_t), allocatable, intent(out) :: error
+    real(dp) :: youngs, poisson
+
+    if (has_entry(context, 'bulk_modulus') .or. has_entry(context, 'shear_modulus')) then
+      call check_parameters_for(context, 'bulk_modulus with shear_modulus', &
+        [character(len=24) :: 'bulk_modulus', 'shear_modulus'], [character(len=24) :: 'youngs_modulus', &
+        'poisson_ratio'], error)
+      if (allocated(error)) return
+      call context%get('bulk_modulus', material%bulk_modulus, error)
+      if (allocated(error)) return
+      call context%get('shear_modulus', material%shear_modulus, error)
+    else
+      call check_parameters_for(context, 'an elastic solid', &
+        [character(len=24) :: 'youngs_modulus', 'poisson_ratio'], [character(len=24) ::], error)
+      if (allocated(error)) return
+      call context%get('youngs_modulus', youngs, error)
+      if (allocated(error)) return
+      call context%get('poisson_ratio', poisson, error)
+      if (allocated(error)) return
+      material%bulk_modulus = youngs / (3.0_dp * (1.0_dp - 2.0_dp * poisson))
+      material%shear_modulus = youngs / (2.0_dp * (1.0_dp + poisson))
+      if (material%shear_modulus <= 0.0_dp) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, 'poisson_ratio')) // &
+          '&material: poisson_ratio gives a non-positive shear modulus')
+      end if
+    end if
+  end subroutine read_elastic_constants
 
   !> Pressure (density-based models) and sound speed from the current density and energy.
   subroutine update_material_state(materials, p)
@@ -54,7 +241,7 @@ contains
       rho = true_density(p, i)
       select case (materials(m)%model)
       case (model_ideal_gas)
-        call ideal_gas_state(materials(m)%gamma, rho, p%e(i), p%p(i), p%c(i))
+        call ideal_gas_state(materials(m)%ideal_gas%gamma, rho, p%e(i), p%p(i), p%c(i))
       case (model_elastic, model_von_mises)
         p%p(i) = elastic_pressure(materials(m)%bulk_modulus, materials(m)%reference_density, rho)
         p%c(i) = elastic_sound_speed(materials(m)%bulk_modulus, materials(m)%shear_modulus, rho)
@@ -91,6 +278,26 @@ contains
     !$omp end parallel do
   end subroutine stress_rates
 
+  !> One material point's return to its yield surface: the deviator s, and for the volumetric
+  !> models the pressure from eps_v and the history; the equivalent plastic strain grows. The
+  !> solver's return mapping and the API's point drivers both call this.
+  pure subroutine material_point_update(material, eps_v, s, history, strain, pressure)
+    type(material_settings_t), intent(in) :: material
+    real(dp), intent(in) :: eps_v
+    real(dp), intent(inout) :: s(6), history, strain, pressure
+
+    select case (material%model)
+    case (model_von_mises)
+      call von_mises_return(material%shear_modulus, material%von_mises%yield_stress, s, strain)
+    case (model_drucker_prager)
+      call drucker_prager_update(material%drucker_prager, material%bulk_modulus, material%shear_modulus, eps_v, &
+        history, s, strain, pressure)
+    case (model_krieg)
+      call krieg_update(material%krieg, material%bulk_modulus, material%shear_modulus, eps_v, history, s, strain, &
+        pressure)
+    end select
+  end subroutine material_point_update
+
   !> Bring the stress back onto the yield surface where a model has one: the predicted state at
   !> t_n (`kicked` false: stress and volume_strain; sets the pressure of the volumetric models,
   !> history untouched) or the kicked half-step state (`kicked` true: stress_half and
@@ -100,70 +307,50 @@ contains
     type(particles_t), intent(inout) :: p
     logical, intent(in) :: kicked
     integer :: i, m
-    real(dp) :: strain, s(6), pressure, eps_v, history, trial
+    real(dp) :: strain, s(6), pressure, eps_v, history
+    logical :: volumetric
 
     !$omp parallel do default(none) shared(materials, p, kicked) private(i, m, strain, s, pressure, eps_v, &
-    !$omp history, trial) schedule(static) if(p%n >= parallel_light)
+    !$omp history, volumetric) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       m = p%material(i)
-      associate (mat => materials(m))
-        select case (mat%model)
-        case (model_von_mises)
-          strain = p%plastic_strain(i)
-          if (kicked) then
-            call von_mises_return(mat%shear_modulus, mat%yield_stress, p%stress_half(:, i), strain)
-            p%plastic_strain(i) = strain
-          else
-            call von_mises_return(mat%shear_modulus, mat%yield_stress, p%stress(:, i), strain)
-          end if
-        case (model_drucker_prager, model_krieg)
-          if (kicked) then
-            s = p%stress_half(:, i)
-            eps_v = p%volume_strain_half(i)
-          else
-            s = p%stress(:, i)
-            eps_v = p%volume_strain(i)
-          end if
-          history = p%history(1, i)
-          strain = p%plastic_strain(i)
-          if (mat%model == model_drucker_prager) then
-            pressure = mat%bulk_modulus * (eps_v - history)
-            call drucker_prager_return(mat%bulk_modulus, mat%shear_modulus, mat%dp_alpha, mat%dp_k, &
-              mat%dp_alpha_psi, pressure, s, history, strain, mat%tension_cracking)
-          else
-            call krieg_pressure(mat%bulk_modulus, mat%loading_strain, mat%loading_pressure, eps_v, history, pressure)
-            trial = von_mises_stress(s)
-            if (allocated(mat%yield_pressure)) then
-              call krieg_return(mat%yield_a0, mat%yield_a1, mat%yield_a2, mat%pressure_cutoff, pressure, s, &
-                mat%yield_pressure, mat%yield_curve)
-            else
-              call krieg_return(mat%yield_a0, mat%yield_a1, mat%yield_a2, mat%pressure_cutoff, pressure, s)
-            end if
-            strain = strain + max(trial - von_mises_stress(s), 0.0_dp) / (3.0_dp * mat%shear_modulus)
-          end if
-          ! a particle that has loosened past contact (a stream in free fall) carries no stress,
-          ! and (Drucker-Prager) stores none: a compression it undergoes while separated moves
-          ! eps_v^p with it (eps_v^p >= eps_v), so that it comes back into contact stress free.
-          ! Stored, it was released at once on contact: a lone grain settling onto a floor
-          ! (its summation density below the separation density while its eps_v, from the wall
-          ! pairs, rose by 0.1) was fired off at 0.34 m/s with K 0.1 = 5.8 kPa.
-          if (mat%separation_density > 0.0_dp) then
-            if (true_density(p, i, merge(p%rho_half(i), p%rho(i), kicked)) < mat%separation_density) then
-              s = 0.0_dp
-              pressure = 0.0_dp
-              if (mat%model == model_drucker_prager) history = max(history, eps_v)
-            end if
-          end if
-          if (kicked) then
-            p%stress_half(:, i) = s
-            p%history(1, i) = history
-            p%plastic_strain(i) = strain
-          else
-            p%stress(:, i) = s
-            p%p(i) = pressure
-          end if
-        end select
-      end associate
+      if (.not. has_strength(materials(m)%model)) cycle
+      volumetric = has_volume_strain(materials(m)%model)
+      if (kicked) then
+        s = p%stress_half(:, i)
+      else
+        s = p%stress(:, i)
+      end if
+      eps_v = 0.0_dp
+      history = 0.0_dp
+      if (volumetric) then
+        eps_v = merge(p%volume_strain_half(i), p%volume_strain(i), kicked)
+        history = p%history(1, i)
+      end if
+      strain = p%plastic_strain(i)
+      pressure = p%p(i)
+      call material_point_update(materials(m), eps_v, s, history, strain, pressure)
+      ! a particle that has loosened past contact (a stream in free fall) carries no stress,
+      ! and (Drucker-Prager) stores none: a compression it undergoes while separated moves
+      ! eps_v^p with it (eps_v^p >= eps_v), so that it comes back into contact stress free.
+      ! Stored, it was released at once on contact: a lone grain settling onto a floor
+      ! (its summation density below the separation density while its eps_v, from the wall
+      ! pairs, rose by 0.1) was fired off at 0.34 m/s with K 0.1 = 5.8 kPa.
+      if (materials(m)%separation_density > 0.0_dp) then
+        if (true_density(p, i, merge(p%rho_half(i), p%rho(i), kicked)) < materials(m)%separation_density) then
+          s = 0.0_dp
+          pressure = 0.0_dp
+          if (materials(m)%model == model_drucker_prager) history = max(history, eps_v)
+        end if
+      end if
+      if (kicked) then
+        p%stress_half(:, i) = s
+        if (volumetric) p%history(1, i) = history
+        if (materials(m)%model /= model_elastic) p%plastic_strain(i) = strain
+      else
+        p%stress(:, i) = s
+        if (volumetric) p%p(i) = pressure
+      end if
     end do
     !$omp end parallel do
   end subroutine return_mapping

@@ -10,11 +10,11 @@ module particle_setup
   use kinds, only: dp
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
-  use case_type, only: case_t, generator_settings_t, model_krieg, correction_none, shape_line, shape_rectangle, shape_box, &
+  use case_type, only: case_t, generator_settings_t, correction_none, shape_line, shape_rectangle, shape_box, &
     shape_disc, shape_cylinder, shape_file, shape_segment
   use particles, only: particles_t, type_real, type_fixed, type_virtual
   use particle_fields, only: allocate_particles
-  use material_models, only: has_strength, has_volume_strain, n_history_of
+  use material_models, only: has_strength, has_volume_strain, n_history_of, initial_history
   implicit none
   private
   public :: create_particles
@@ -100,7 +100,7 @@ contains
             ! eps_v = ln(rho/rho0) of the initial state; Krieg starts on its loading curve
             if (has_volume_strain(mat%model)) then
               p%volume_strain(next) = log(gen%density / mat%reference_density)
-              if (mat%model == model_krieg) p%history(1, next) = max(p%volume_strain(next), 0.0_dp)
+              p%history(1, next) = initial_history(mat, p%volume_strain(next))
             end if
           end associate
           if (gen%wall) then

@@ -1,0 +1,519 @@
+!> Reading one namelist group of a case against the parameter table: a reader holds the
+!> group's entries and the table, and its getters find a parameter (or its table default), convert
+!> it, check it against the table's range or choices and record the value as resolved. Choices map
+!> to the solver's integer codes through the table's own choice list (get_choice), so a choice
+!> added to the table without a code is an error, not a silent default. Every message names the
+!> file, line, group, parameter, the bad value and what is allowed.
+module group_reader
+  use kinds, only: dp
+  use errors, only: error_t, fatal_error, status_case_error
+  use strings, only: to_text
+  use parameters, only: param_def_t, find_parameter, allowed_text, resolved_param_t
+  use namelist_parser, only: nml_group_t, split_items, lower_case
+  implicit none
+  private
+  public :: group_reader_t, open_group, check_parameters_for, only_parameters, check_table, has_entry, &
+    entry_line, given, where, is_choice, unquote
+
+  !> One group of the case file as the getters read it.
+  type :: group_reader_t
+    character(len=:), allocatable :: path
+    character(len=:), allocatable :: prefix     !< 'run' or 'particles(2)', for the record
+    type(nml_group_t) :: group
+    logical :: present = .false.               !< false: the group is absent, defaults apply
+    type(param_def_t), allocatable :: table(:)
+    type(resolved_param_t), allocatable :: resolved(:)   !< every value read, given or defaulted
+  contains
+    procedure, private :: get_string, get_integer, get_real, get_logical, get_list
+    generic :: get => get_string, get_integer, get_real, get_logical, get_list
+    procedure :: get_vector
+    procedure :: get_choice
+  end type group_reader_t
+
+contains
+
+  subroutine get_string(self, name, value, error)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    character(len=:), allocatable, intent(out) :: value
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n
+
+    call lookup(self, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n /= 1) then
+      call bad_value(self, def, raw, line, 'expected one text value', error)
+      return
+    end if
+    value = unquote(trim(items(1)))
+    if (len(def%choices) > 0) then
+      value = trim(lower_case(value))
+      if (.not. is_choice(value, def%choices)) then
+        call bad_value(self, def, raw, line, 'not an allowed choice', error)
+        return
+      end if
+    end if
+    call record(self, def, text=value)
+  end subroutine get_string
+
+  subroutine get_integer(self, name, value, error)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    integer, intent(out) :: value
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat
+
+    value = 0
+    call lookup(self, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    iostat = 1
+    if (n == 1) then
+      if (verify(trim(items(1)), '+-0123456789') == 0) read (items(1), *, iostat=iostat) value
+    end if
+    if (iostat /= 0) then
+      call bad_value(self, def, raw, line, 'expected one integer', error)
+      return
+    end if
+    call check_range(self, def, raw, line, real(value, dp), error)
+    if (allocated(error)) return
+    call record(self, def, values=[real(value, dp)])
+  end subroutine get_integer
+
+  subroutine get_real(self, name, value, error)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    real(dp), intent(out) :: value
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat
+
+    value = 0.0_dp
+    call lookup(self, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    iostat = 1
+    if (n == 1) call read_number(items(1), value, iostat)
+    if (iostat /= 0) then
+      call bad_value(self, def, raw, line, 'expected one number', error)
+      return
+    end if
+    call check_range(self, def, raw, line, value, error)
+    if (allocated(error)) return
+    call record(self, def, values=[value])
+  end subroutine get_real
+
+  subroutine get_logical(self, name, value, error)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    logical, intent(out) :: value
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n
+
+    value = .false.
+    call lookup(self, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n == 1) then
+      select case (lower_case(trim(items(1))))
+      case ('.true.', 't', '.t.', 'true')
+        value = .true.
+      case ('.false.', 'f', '.f.', 'false')
+        value = .false.
+      case default
+        n = 0
+      end select
+    end if
+    if (n /= 1) then
+      call bad_value(self, def, raw, line, 'expected .true. or .false.', error)
+      return
+    end if
+    call record(self, def, values=[merge(1.0_dp, 0.0_dp, value)])
+  end subroutine get_logical
+
+  !> A vector takes 1 to `dim` components; the rest stay 0.
+  subroutine get_vector(self, name, dim, value, error)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: dim
+    real(dp), intent(out) :: value(3)
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat, k
+
+    value = 0.0_dp
+    call lookup(self, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n < 1 .or. n > dim) then
+      call bad_value(self, def, raw, line, 'expected 1 to ' // to_text(dim) // &
+        ' numbers (one per dimension)', error)
+      return
+    end if
+    do k = 1, n
+      call read_number(items(k), value(k), iostat)
+      if (iostat /= 0) then
+        call bad_value(self, def, raw, line, "component '" // trim(items(k)) // "' is not a number", error)
+        return
+      end if
+    end do
+    ! A single value given for a vector that defaults to 0 sets the first component only.
+    call record(self, def, values=value(1:dim))
+  end subroutine get_vector
+
+  !> A table column: 2 to 100 numbers.
+  subroutine get_list(self, name, value, error)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    real(dp), allocatable, intent(out) :: value(:)
+    type(error_t), allocatable, intent(out) :: error
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: line, n, iostat, k
+
+    call lookup(self, name, def, raw, line, error)
+    if (allocated(error)) return
+    call split_items(raw, items, n)
+    if (n < 2 .or. n > 100) then
+      call bad_value(self, def, raw, line, 'expected 2 to 100 numbers, found ' // to_text(n), error)
+      return
+    end if
+    allocate (value(n))
+    do k = 1, n
+      call read_number(items(k), value(k), iostat)
+      if (iostat /= 0 .or. value(k) /= value(k)) then
+        call bad_value(self, def, raw, line, "value " // to_text(k) // " '" // trim(items(k)) // &
+          "' is not a number", error)
+        return
+      end if
+    end do
+    call record(self, def, values=value)
+  end subroutine get_list
+
+  !> Find the raw text of a parameter, or its default; fail if a required one is missing.
+  subroutine lookup(self, name, def, raw, line, error)
+    class(group_reader_t), intent(in) :: self
+    character(len=*), intent(in) :: name
+    type(param_def_t), intent(out) :: def
+    character(len=:), allocatable, intent(out) :: raw
+    integer, intent(out) :: line
+    type(error_t), allocatable, intent(out) :: error
+    integer :: index, k
+
+    index = find_parameter(self%table, self%group%name, name)
+    def = self%table(index)
+    line = self%group%line
+    if (self%present) then
+      do k = 1, size(self%group%entries)
+        if (self%group%entries(k)%key == name) then
+          raw = self%group%entries(k)%value
+          line = self%group%entries(k)%line
+          if (len_trim(raw) == 0) then
+            call fatal_error(error, status_case_error, where(self%path, line) // "&" // &
+              self%group%name // ": parameter '" // name // "' has no value; allowed: " // &
+              allowed_text(def) // " (" // def%help // ")")
+          end if
+          return
+        end if
+      end do
+    end if
+    if (def%required) then
+      call fatal_error(error, status_case_error, where(self%path, self%group%line) // "&" // &
+        self%group%name // ": required parameter '" // name // "' is missing (" // def%help // &
+        "; unit " // def%unit // "; allowed: " // allowed_text(def) // ")")
+      return
+    end if
+    raw = def%default
+  end subroutine lookup
+
+  subroutine check_range(self, def, raw, line, value, error)
+    class(group_reader_t), intent(in) :: self
+    type(param_def_t), intent(in) :: def
+    character(len=*), intent(in) :: raw
+    integer, intent(in) :: line
+    real(dp), intent(in) :: value
+    type(error_t), allocatable, intent(out) :: error
+    logical :: inside
+
+    inside = value == value
+    if (def%has_lower) then
+      if (def%lower_inclusive) then
+        inside = inside .and. value >= def%lower
+      else
+        inside = inside .and. value > def%lower
+      end if
+    end if
+    if (def%has_upper) then
+      if (def%upper_inclusive) then
+        inside = inside .and. value <= def%upper
+      else
+        inside = inside .and. value < def%upper
+      end if
+    end if
+    if (.not. inside) call bad_value(self, def, raw, line, 'out of range', error)
+  end subroutine check_range
+
+  subroutine bad_value(self, def, raw, line, reason, error)
+    class(group_reader_t), intent(in) :: self
+    type(param_def_t), intent(in) :: def
+    character(len=*), intent(in) :: raw, reason
+    integer, intent(in) :: line
+    type(error_t), allocatable, intent(out) :: error
+
+    call fatal_error(error, status_case_error, where(self%path, line) // "&" // self%group%name // &
+      ": " // def%name // " = " // trim(raw) // ": " // reason // "; allowed: " // allowed_text(def) // &
+      " (" // def%help // ", unit " // def%unit // ")")
+  end subroutine bad_value
+
+  subroutine record(self, def, text, values)
+    class(group_reader_t), intent(inout) :: self
+    type(param_def_t), intent(in) :: def
+    character(len=*), intent(in), optional :: text
+    real(dp), intent(in), optional :: values(:)
+    type(resolved_param_t) :: item
+
+    item%key = self%prefix // '.' // def%name
+    item%kind = def%kind
+    item%text = ''
+    if (present(text)) item%text = text
+    if (present(values)) then
+      item%values = values
+    else
+      allocate (item%values(0))
+    end if
+    self%resolved = [self%resolved, item]
+  end subroutine record
+
+  subroutine open_group(path, groups, name, instance, context, table)
+    character(len=*), intent(in) :: path
+    type(nml_group_t), intent(in) :: groups(:)
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: instance
+    type(group_reader_t), intent(out) :: context
+    type(param_def_t), intent(in) :: table(:)   !< the parameter table the getters check against
+    integer :: k
+
+    context%path = path
+    context%table = table
+    allocate (context%resolved(0))
+    context%prefix = name
+    context%present = .false.
+    context%group%name = name
+    context%group%line = 0
+    allocate (context%group%entries(0))
+    do k = 1, size(groups)
+      if (trim(groups(k)%name) == name .and. groups(k)%instance == instance) then
+        context%group = groups(k)
+        context%group%name = name
+        context%present = .true.
+        return
+      end if
+    end do
+  end subroutine open_group
+
+  !> Parameters that `what` (a shape, a model) needs must be given; parameters that belong to
+  !> something else must not be: a case switches on only what it asks for.
+  subroutine check_parameters_for(context, what, needed, foreign, error)
+    class(group_reader_t), intent(in) :: context
+    character(len=*), intent(in) :: what
+    character(len=*), intent(in) :: needed(:), foreign(:)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k
+
+    do k = 1, size(needed)
+      if (.not. has_entry(context, trim(needed(k)))) then
+        call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
+          "&" // context%group%name // ": " // what // " needs '" // trim(needed(k)) // "'")
+        return
+      end if
+    end do
+    do k = 1, size(foreign)
+      if (has_entry(context, trim(foreign(k)))) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, trim(foreign(k)))) // &
+          "&" // context%group%name // ": '" // trim(foreign(k)) // "' is not used by " // what)
+        return
+      end if
+    end do
+  end subroutine check_parameters_for
+
+  !> Every parameter given in the group besides id and model must be one the model uses.
+  subroutine only_parameters(context, what, allowed, error)
+    class(group_reader_t), intent(in) :: context
+    character(len=*), intent(in) :: what
+    character(len=*), intent(in) :: allowed(:)
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k
+
+    if (.not. context%present) return
+    do k = 1, size(context%group%entries)
+      associate (key => context%group%entries(k)%key)
+        if (key == 'id' .or. key == 'model') cycle
+        if (any(allowed == key)) cycle
+        call fatal_error(error, status_case_error, where(context%path, context%group%entries(k)%line) // &
+          "&" // context%group%name // ": '" // key // "' is not used by " // what)
+        return
+      end associate
+    end do
+  end subroutine only_parameters
+
+  !> Two columns of a table: same length, the first strictly increasing, the second increasing
+  !> too when `both_increasing`.
+  subroutine check_table(context, first_name, first, second_name, second, both_increasing, error)
+    class(group_reader_t), intent(in) :: context
+    character(len=*), intent(in) :: first_name, second_name
+    real(dp), intent(in) :: first(:), second(:)
+    logical, intent(in) :: both_increasing
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k
+
+    if (size(first) /= size(second)) then
+      call fatal_error(error, status_case_error, where(context%path, entry_line(context, second_name)) // &
+        '&material: ' // second_name // ' has ' // to_text(size(second)) // ' values but ' // first_name // &
+        ' has ' // to_text(size(first)))
+      return
+    end if
+    do k = 2, size(first)
+      if (first(k) <= first(k - 1)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, first_name)) // &
+          '&material: ' // first_name // ' must increase; value ' // to_text(k) // ' = ' // to_text(first(k)) // &
+          ' <= ' // to_text(first(k - 1)))
+        return
+      end if
+      if (both_increasing .and. second(k) <= second(k - 1)) then
+        call fatal_error(error, status_case_error, where(context%path, entry_line(context, second_name)) // &
+          '&material: ' // second_name // ' must increase (a loading curve that is not increasing has no ' // &
+          'physical sense); value ' // to_text(k) // ' = ' // to_text(second(k)) // ' <= ' // to_text(second(k - 1)))
+        return
+      end if
+    end do
+  end subroutine check_table
+
+  logical function has_entry(context, name)
+    class(group_reader_t), intent(in) :: context
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    has_entry = .false.
+    if (.not. context%present) return
+    do k = 1, size(context%group%entries)
+      if (context%group%entries(k)%key == name) has_entry = .true.
+    end do
+  end function has_entry
+
+  integer function entry_line(context, name) result(line)
+    class(group_reader_t), intent(in) :: context
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    line = context%group%line
+    do k = 1, size(context%group%entries)
+      if (context%group%entries(k)%key == name) line = context%group%entries(k)%line
+    end do
+  end function entry_line
+
+  !> Whether the group sets the parameter itself (rather than leaving it at its default).
+  logical function given(context, name)
+    class(group_reader_t), intent(in) :: context
+    character(len=*), intent(in) :: name
+    integer :: k
+
+    given = .false.
+    if (.not. context%present) return
+    do k = 1, size(context%group%entries)
+      if (context%group%entries(k)%key == name) given = .true.
+    end do
+  end function given
+
+  !> A real from text; Fortran's d exponent is accepted, anything else that is not a number fails.
+  subroutine read_number(text, value, iostat)
+    character(len=*), intent(in) :: text
+    real(dp), intent(out) :: value
+    integer, intent(out) :: iostat
+
+    value = 0.0_dp
+    iostat = 1
+    if (verify(trim(text), '+-.0123456789eEdD') /= 0 .or. len_trim(text) == 0) return
+    if (scan(trim(text), '0123456789') == 0) return
+    read (text, *, iostat=iostat) value
+  end subroutine read_number
+
+  logical function is_choice(value, choices)
+    character(len=*), intent(in) :: value, choices
+    is_choice = index('|' // choices // '|', '|' // value // '|') > 0 .and. len(value) > 0 &
+      .and. index(value, '|') == 0
+  end function is_choice
+
+  function unquote(text) result(value)
+    character(len=*), intent(in) :: text
+    character(len=:), allocatable :: value
+    integer :: n
+
+    n = len(text)
+    value = text
+    if (n >= 2) then
+      if ((text(1:1) == "'" .and. text(n:n) == "'") .or. (text(1:1) == '"' .and. text(n:n) == '"')) &
+        value = text(2:n - 1)
+    end if
+  end function unquote
+
+  function where(path, line) result(text)
+    character(len=*), intent(in) :: path
+    integer, intent(in) :: line
+    character(len=:), allocatable :: text
+    text = path // ':' // to_text(line) // ': '
+  end function where
+
+  !> A text parameter with a table choice list, mapped to its code: codes(k) belongs to the k-th
+  !> choice of the table. A table whose choice count differs from the codes is refused, naming
+  !> the parameter, so that no choice can go unmapped.
+  subroutine get_choice(self, name, codes, value, error, text)
+    class(group_reader_t), intent(inout) :: self
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: codes(:)
+    integer, intent(out) :: value
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable, intent(out), optional :: text
+    character(len=:), allocatable :: chosen, choices
+    integer :: k, count, start, bar
+
+    value = 0
+    call self%get(name, chosen, error)
+    if (allocated(error)) return
+    if (present(text)) text = chosen
+    choices = self%table(find_parameter(self%table, self%group%name, name))%choices
+    count = 0
+    start = 1
+    do
+      bar = index(choices(start:), '|')
+      count = count + 1
+      if (bar == 0) then
+        if (choices(start:) == chosen) k = count
+        exit
+      end if
+      if (choices(start:start + bar - 2) == chosen) k = count
+      start = start + bar
+    end do
+    if (count /= size(codes)) then
+      call fatal_error(error, status_case_error, '&' // self%group%name // ': parameter ' // name // ' has ' // &
+        to_text(count) // ' choices in the parameter table but the reader maps ' // to_text(size(codes)))
+      return
+    end if
+    value = codes(k)
+  end subroutine get_choice
+
+end module group_reader
