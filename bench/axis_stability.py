@@ -1,4 +1,4 @@
-"""What holds the axisymmetric silo's discharge back (issue 6): the rings next to the axis are
+"""What holds the axisymmetric silo's discharge back: the rings next to the axis are
 unstable at low artificial viscosity, and the viscosity that holds them (alpha 0.5) also holds
 back the flow.
 

@@ -1,6 +1,6 @@
 """Validation bench: granular column collapse at aspect ratios a = 0.5, 1 and 2 (cases/
 column_collapse_2d.nml; Bui et al. 2008; the run-out and height laws of Nguyen et al. 2017,
-VALIDATION.md sect. 6), at one or more particle spacings, plus the sensitivity of the run-out to
+docs/validation.md), at one or more particle spacings, plus the sensitivity of the run-out to
 the floor friction (not given by the sources).
 
     python bench/column_collapse.py [--spacing 0.005 0.0025] [--out bench/results]

@@ -1,5 +1,5 @@
-"""Validation bench: metal powder die filling from a moving shoe (issue 7; thesis Paper B;
-../shared/VALIDATION.md sect. 8).
+"""Validation bench: metal powder die filling from a moving shoe (thesis Paper B;
+Wu & Cocks's experiments; docs/validation.md).
 
     python bench/die_fill.py [--spacing 0.5e-3] [--workers 2] [--parts simple,stepped] [--out bench/results]
 
@@ -132,7 +132,7 @@ def plot_fill(rows, image):
         label = LABELS.get(reading, reading + ", d (sensitivity, not a reading)")
         ax.plot([r["speed"] * 1e3 for r in mine], [r["delta"] for r in mine], marker + "--", label=f"SPH, {label}")
     ax.fill_between(v * 1e3, [0.9 * reference_fill(s) for s in v], [1.1 * reference_fill(s) for s in v],
-                    color="0.85", zorder=0, label="reference +/- 10 % (issue 7)")
+                    color="0.85", zorder=0, label="reference +/- 10 % (the acceptance band)")
     ax.set_xlabel("shoe speed (mm/s)")
     ax.set_ylabel("fill ratio")
     ax.set_ylim(0.0, 1.1)

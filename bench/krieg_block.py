@@ -1,4 +1,4 @@
-"""Validation bench: the Krieg model on SPH blocks against the single material point (issue 5).
+"""Validation bench: the Krieg model on SPH blocks against the single material point.
 
     python bench/krieg_block.py [--out bench/results]
 
@@ -115,7 +115,7 @@ def main():
     folder.mkdir(parents=True, exist_ok=True)
     column = compare("krieg_column_1d", folder)
     block = compare("krieg_block_2d", folder)
-    report = {"tolerance": "issue 5: block and point agree within 2 % (here of the peak pressure)",
+    report = {"tolerance": "block and point agree within 2 % (here of the peak pressure)",
               "point_step_seconds": DT_POINT, "column_1d": column[-1], "block_2d": block[-1]}
     worst = max(max(c[-1]["max_difference_over_peak_p"].values()) for c in (column, block))
     report["verdict"] = "PASS" if worst <= 0.02 else "FAIL"

@@ -1,7 +1,7 @@
 """The oscillating plate of Gray, Monaghan & Swift (2001) (cases/oscillating_plate_2d.nml) at
 three resolutions and with each kernel-gradient correction, against two references:
 
-- thin-plate theory, T = 0.2541 s (../shared/VALIDATION.md sect. 2);
+- thin-plate theory, T = 0.2541 s (Gray, Monaghan & Swift 2001, CMAME 190);
 - the same plane-strain continuum solved by finite elements here: biquadratic (9-node)
   elements, the clamped end fixed, the lowest eigenvalue of K u = omega^2 M u. This includes
   the shear and rotary inertia that thin-plate theory leaves out, so it is what an SPH run

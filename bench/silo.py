@@ -1,5 +1,5 @@
-"""Validation bench: silo discharge of iron ore pellets, axisymmetric (thesis Paper A; issue 6;
-VALIDATION.md sect. 7).
+"""Validation bench: silo discharge of iron ore pellets, axisymmetric (thesis Paper A;
+Beverloo et al. 1961, Janssen 1895; docs/validation.md).
 
     python bench/silo.py [--case cases/silo_axisymmetric.nml] [--threads 2] [--out bench/results]
     python bench/silo.py --spacing 0.025 --yield-a1 0 --t-end 6 --out bench/results/silo_variants/a1_0
@@ -9,14 +9,14 @@ every block (fill and walls) at one spacing, --yield-a1 replaces the Krieg a1 te
 strength at zero pressure), --t-end shortens or lengthens the run.
 
 Runs the case through sphsim (or reuses a completed results file under OUT/silo/, which git
-ignores), then measures what issue 6 asks of it and writes OUT/silo.json and three figures:
+ignores), then measures the silo's validation checks and writes OUT/silo.json and three figures:
 - silo_discharge.png: discharged mass and volume against time beside Beverloo's rate;
 - silo_wall_pressure.png: the wall pressure just before the gate opens beside Janssen's, with
   the lateral pressure ratio K measured from the stresses (the least-squares ratio of the wall
   pressure to the section's mean vertical stress);
 - silo_flow.png: tracer layers (seven equal-height bands of the settled fill, the experiment's
   radio tags) and the velocity field at 0, 1 and 5 m3 discharged (the thesis's Figures 3-5).
-Checks (issue 6): funnel flow (the bottom wall's material below 5 % of the outlet speed), the top
+Checks: funnel flow (the bottom wall's material below 5 % of the outlet speed), the top
 surface drawn down at the axis before the wall, the steady rate within 20 % of Beverloo, the
 wall pressure within 10 % of Janssen. Each is reported PASS or FAIL with its numbers. The
 fill may be in blocks of different spacing (the case's fine core above the outlet): the rate
@@ -105,7 +105,7 @@ def measure(results, case):
                            "flowing_fraction_of_window": float(steps_t[flowing].sum() / max(steps_t.sum(), 1e-300)),
                            "discharged_m3_at_end": float(volume[-1]),
                            "check": "PASS" if abs(rate / beverloo - 1.0) <= 0.2 else "FAIL",
-                           "tolerance": "issue 6: within 20 % of Beverloo (C 0.58, k 1.5, d 12 mm)"}
+                           "tolerance": "within 20 % of Beverloo (C 0.58, k 1.5, d 12 mm)"}
 
     # the wall pressure at rest, just before the gate opens
     settled = int(np.nonzero(times < g["open_time"])[0][-1])
@@ -117,7 +117,7 @@ def measure(results, case):
                                **{key: janssen[key].tolist() for key in
                                   ("depth", "wall_pressure", "vertical_stress", "janssen")},
                                "check": "PASS" if worst <= 0.1 else "FAIL",
-                               "tolerance": "issue 6: within 10 % of Janssen for the wall friction and the measured K"}
+                               "tolerance": "within 10 % of Janssen for the wall friction and the measured K"}
 
     # the flow pattern at 0, 1 and 5 m3 discharged
     states = []

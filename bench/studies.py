@@ -1,4 +1,4 @@
-"""The committed studies of issue 8: accuracy against speed and stability for the shipped cases.
+"""The committed studies: accuracy against speed and stability for the shipped cases.
 
     python bench/studies.py [--runs DIR] [--out bench/results/studies] [--only NAME ...]
 

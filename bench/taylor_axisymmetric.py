@@ -94,7 +94,7 @@ def main():
                       "R_ratio": axi["R_over_R0"] / three["R_over_R0"],
                       "cost_ratio": three["wall_seconds"] / axi["wall_seconds"]})
     result = {"runs": rows, "axisymmetric_over_3d": pairs, "threads": args.threads,
-              "target": "issue 6: L/L0 and R/R0 within 2% of 3D at >= 10x less cost"}
+              "target": "L/L0 and R/R0 within 2% of 3D at >= 10x less cost"}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "taylor_axisymmetric.json").write_text(json.dumps(result, indent=1) + "\n")
 
@@ -109,7 +109,7 @@ def main():
         right.loglog([r["wall_seconds"] for r in sel], [r["L_over_L0"] for r in sel], marker, label=form)
         for r in sel:
             right.annotate(str(r["across"]), (r["wall_seconds"], r["L_over_L0"]), fontsize=7)
-    left.axhspan(0.74, 0.78, color="0.9", label="VALIDATION.md sect. 4")
+    left.axhspan(0.74, 0.78, color="0.9", label="reference band")
     left.set_xlabel("particles across the diameter")
     left.set_ylabel("L / L0")
     left.legend()

@@ -2,7 +2,7 @@
 (2203, 4636, 10503, 28135), with 1 and 2 OpenMP threads, split by phase (search, density,
 stress, forces, update), against the thesis's 3.42 s per step at 28135 nodes (2007 laptop,
 position code; goal here: 100x less) and an independent Python SPH framework's 7.9 us per
-particle-step on one core and 4.3 us on two (VALIDATION.md sect. 9; goal: 3x faster).
+particle-step on one core and 4.3 us on two (docs/performance.md; goal: 3x faster).
 
     python bench/taylor_bar.py [--steps 60] [--repeats 3] [--out bench/results]
     python bench/taylor_bar.py --accuracy      # full runs at 4636, 10503, 28135 nodes: L/L0, R/R0
@@ -63,7 +63,7 @@ def run(nodes, threads, steps, folder):
 def accuracy(out_folder, threads=2):
     """Full runs (90 us, the bar has stopped by 50 us) at three resolutions: final length L/L0,
     foot radius R/R0 (outer particle surfaces: centre +- spacing/2) and peak plastic strain,
-    against VALIDATION.md sect. 4 (L/L0 0.74-0.78, converging)."""
+    against docs/validation.md (L/L0 0.74-0.78, converging)."""
     import h5py
 
     rows = []
@@ -92,7 +92,7 @@ def accuracy(out_folder, threads=2):
                   f"R/R0 = {row['R_over_R0']:.3f}, peak plastic strain {row['peak_plastic_strain']:.3f}, "
                   f"{row['steps']} steps in {row['wall_s']:.0f} s", flush=True)
     finest = rows[-1]["L_over_L0"]
-    result = {"runs": rows, "reference": "VALIDATION.md sect. 4: L/L0 0.74-0.78 and converging",
+    result = {"runs": rows, "reference": "Wilkins & Guinan 1973 and converged SPH (docs/validation.md): L/L0 0.74-0.78 and converging",
               "finest_in_range": 0.74 <= finest <= 0.78,
               "converging": all(a["L_over_L0"] > b["L_over_L0"] for a, b in zip(rows, rows[1:]))}
     (out_folder / "taylor_bar_accuracy.json").write_text(json.dumps(result, indent=1))
@@ -102,7 +102,7 @@ def accuracy(out_folder, threads=2):
 
 def plot_accuracy(result, path):
     """L/L0 and R/R0 against particles across the diameter, with the reference band and the
-    independent SPH code's values of VALIDATION.md sect. 4."""
+    independent SPH code's values (docs/validation.md)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -110,7 +110,7 @@ def plot_accuracy(result, path):
     across = [r["across"] for r in result["runs"]]
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
     left.plot(across, [r["L_over_L0"] for r in result["runs"]], "o-", label="pysph-fortran")
-    left.plot([8, 16, 24], [0.785, 0.771, 0.762], "s--", label="independent SPH code (VALIDATION.md)")
+    left.plot([8, 16, 24], [0.785, 0.771, 0.762], "s--", label="independent SPH code")
     left.axhspan(0.74, 0.78, color="0.85", label="target band 0.74-0.78")
     left.set_xlabel("particles across the diameter")
     left.set_ylabel("final length L/L0")

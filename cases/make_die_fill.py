@@ -1,6 +1,6 @@
 """Write cases/die_fill_simple.nml or cases/die_fill_stepped.nml: metal powder filling a die
-from a moving shoe, in vacuum (thesis Paper B; Wu & Cocks experiments; ../shared/VALIDATION.md
-sect. 8).
+from a moving shoe, in vacuum (thesis Paper B; Wu & Cocks experiments;
+docs/validation.md).
 
 Geometry (plane strain, metres): the table top is y = 0; the simple die is the cavity
 0 <= x <= 5 mm, -38 mm <= y <= 0; the stepped die is 23 mm x 23 mm with a block 14 mm wide and
@@ -22,12 +22,12 @@ die floor owns its bottom corners.
     python cases/make_die_fill.py --die stepped --direction WN --measure OUT.h5   # section densities
 
 The thesis gives the Drucker-Prager surface as (d, k) = (10 Pa, 0.67) without saying whether k
-multiplies the pressure or I1 (VALIDATION.md sect. 8). `--reading p`: sqrt(J2) = d + k p,
+multiplies the pressure or I1 (docs/validation.md). `--reading p`: sqrt(J2) = d + k p,
 so alpha = k / 3 in f = sqrt(J2) + alpha I1 - k_dp (tension positive); `--reading I1`:
 sqrt(J2) = d - k I1, alpha = k; the cohesion term is d in both. `--reading q`: q = sqrt(3 J2) =
 d + k p, alpha = k / (3 sqrt 3), k_dp = d / sqrt 3 (READINGS).
 
-State (issue 7). The case runs to the end with summation density (default) and, checked at 1 mm,
+State. The case runs to the end with summation density (default) and, checked at 1 mm,
 with continuity density; the powder flows into the die, stays on its floor and settles (at
 2900-3150 kg/m3 in the die; none passes a wall or falls off the table). Fixed on the way (see git
 log): a particle pushed back onto the die floor in a floor corner was level with the edge of the
@@ -44,8 +44,7 @@ grain landing on the die floor can carry a pressure its density does not show (1
 particle at 2600 kg/m3, eps_v 0.08 from the floor pairs, 4.4 kPa, fired up at 1.8 m/s).
 
 Fill ratio delta = filled height / die height after settling (`fill_ratio`), summation
-density, 0.5 mm, against Wu & Cocks's delta = min(1, (167.6 / v)^1.2) (`python bench/die_fill.py`,
-session 9; p and I1 the same to the digits as in session 7):
+density, 0.5 mm, against Wu & Cocks's delta = min(1, (167.6 / v)^1.2) (`python bench/die_fill.py`):
 
     v (mm/s)   reference   reading p        reading I1       reading q        alpha = 0.17, d
     150        1.000       0.997 (-0.3 %)   0.979 (-2.1 %)   0.996 (-0.4 %)   -
@@ -56,7 +55,7 @@ session 9; p and I1 the same to the digits as in session 7):
 
 (reading q: q = sqrt(3 J2) = d + k p, see READINGS; alpha = 0.17 is not a reading but a
 friction coefficient between q's 0.129 and p's 0.223, run to see how the curve moves.) No
-reading meets issue 7's 10 % at 200, 250 and 300 mm/s. Nor, on this evidence, does any constant
+reading meets the 10 % acceptance band at 200, 250 and 300 mm/s. Nor, on this evidence, does any constant
 friction coefficient with the thesis's d: interpolating between alpha = 0.17 and p's 0.223,
 10 % at 200 mm/s (delta <= 0.890) needs alpha >= 0.207 and 10 % at 300 mm/s (delta >= 0.447)
 needs alpha <= 0.181. Put another way, meeting both needs delta(200) / delta(300) <= 0.890 /
@@ -73,13 +72,13 @@ overburden can push a weak powder faster, as reading q does). In the runs the po
 die bridges the opening as one layer, pushed along by the shoe's rear wall, and the die fills
 through a stream one or two particles wide along its far wall; the experiments' nose flow does
 not appear. Table friction 0 instead of 0.15 (`--table-friction 0`: 0.500 / 0.348 at 250 / 300
-mm/s, session 9) and artificial stress off (250 mm/s: 0.504, session 7) change
+mm/s) and artificial stress off (250 mm/s: 0.504) change
 little. Resolution (reading p): 250 mm/s 0.46 / 0.51 / 0.58 / 0.578 and 300 mm/s 0.36 / 0.35 /
 0.405 / 0.398 at 1 / 0.5 / 0.35 / 0.25 mm (0.25 mm: 13833 particles, about 20 min a run on one
 thread), converged by 0.35 mm; 200 mm/s 0.721 / 0.845 / 0.903 at 1 / 0.5 / 0.35 mm (continuity
 density at 1 mm: 0.765). So at 0.35 mm reading p is +12 / -7 / -19 % at 200 / 250 / 300 mm/s,
 delta(200) / delta(300) = 2.23; alpha 0.17 at 0.35 mm and 300 mm/s gives 0.493 (-0.8 %), its
-200 mm/s already full at 0.5 mm (session 9 runs, one thread, 9-10 min each). The
+200 mm/s already full at 0.5 mm (one thread, 9-10 min a run). The
 thesis's (d, k) come from an inverse fit to its own code at these three speeds (Paper B), and
 they do not carry over to this one.
 
@@ -106,7 +105,7 @@ from pathlib import Path
 
 DIE_WIDTH, DIE_DEPTH = 5.0e-3, 38.0e-3
 SHOE_LENGTH, POWDER_HEIGHT, SHOE_WALL_HEIGHT = 60.0e-3, 11.0e-3, 15.0e-3
-# the stepped die (Paper B, Figure 5; VALIDATION.md sect. 8): 23 mm x 23 mm with an inner block
+# the stepped die (Paper B, Figure 5; docs/validation.md): 23 mm x 23 mm with an inner block
 # (the inner bottom punch) 14 mm wide and 11 mm high on its floor, leaving a 3 mm narrow and a
 # 6 mm wide bottom section; the shoe holds 12 mm of powder
 STEPPED_WIDTH, STEPPED_DEPTH = 23.0e-3, 23.0e-3
@@ -285,7 +284,7 @@ def case_text(speed=0.2, spacing=0.5e-3, reading="p", settle=0.15, name=None, de
         options += f" --alpha {alpha!r}"
     if table_friction != FRICTION:
         options += f" --table-friction {table_friction!r}"
-    header = f"""! Metal powder die filling (thesis Paper B; Wu & Cocks; ../shared/VALIDATION.md sect. 8).
+    header = f"""! Metal powder die filling (thesis Paper B; Wu & Cocks; docs/validation.md).
 ! Written by cases/make_die_fill.py {options} --speed {speed} --spacing {spacing} --reading {reading}.
 ! Plane strain, vacuum. {die_line}.
 ! A shoe 60 mm long with {powder * 1e3:g} mm of powder (3150 kg/m3) slides over it at {speed * 1e3:g} mm/s until its

@@ -1,7 +1,7 @@
 """Write the particles of cases/oscillating_plate_2d.nml: a plate L = 0.2 m long, H = 0.02 m
 thick, clamped over 0.06 m at x < 0 (those particles are written to a second file and held
 fixed), with the first bending mode of a clamped-free beam as initial transverse velocity
-(Gray, Monaghan & Swift 2001, CMAME 190; ../shared/VALIDATION.md sect. 2):
+(Gray, Monaghan & Swift 2001, CMAME 190; docs/validation.md):
 
     v_y(x) = V_f c0 [M (cos kx - cosh kx) - N (sin kx - sinh kx)] / Q,   kL = 1.875104,
     M = sin kL + sinh kL,  N = cos kL + cosh kL,  Q = 2 (cos kL sinh kL - sin kL cosh kL),

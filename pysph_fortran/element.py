@@ -1,4 +1,4 @@
-"""Single material points and homogeneous blocks (issue 5: a material model is checked "on a
+"""Single material points and homogeneous blocks (a material model is checked "on a
 single solid element", thesis Paper C, and then on an SPH block that should deform the same way).
 
 `krieg_point` drives the solver's own Krieg update (the Fortran point routine, no SPH) along a

@@ -30,8 +30,8 @@ def test_taylor_bar_3d_is_exactly_axisymmetric_and_much_cheaper():
     # the axisymmetric twin at the same spacing: 6 rings across the radius, 40 along the bar
     assert axi["particles"] == 240
     # as much cheaper as measured: bench/results/taylor_axisymmetric.json's runs at this spacing
-    # (12 across, 2 threads) within a factor 2 (the cost model's accuracy); issue 6's 10x is a
-    # measured claim, checked on the side-by-side runs at every spacing (session 11: 10.5x at
+    # (12 across, 2 threads) within a factor 2 (the cost model's accuracy); the 10x of the
+    # axisymmetric form is a measured claim, checked on the side-by-side runs at every spacing (10.5x at
     # 12 across, where the estimate from the timings of 1-2 s runs says 9.4x on 2 threads)
     assert axi["speedup"]["2"] > 5 and axi["speedup"]["1"] > 10
     bench = json.loads((BENCH / "taylor_axisymmetric.json").read_text())

@@ -128,7 +128,7 @@ def test_imploding_cylinder_never_crosses_the_axis(tmp_path):
 def test_static_column_in_a_frictionless_cylinder(tmp_path):
     """A column 0.2 m high in a frictionless cylinder of radius 0.1 m under gravity, settled by
     damping: the vertical stress is rho g depth (no wall friction, so no Janssen arching),
-    within 2% of rho g H (issue 6)."""
+    within 2% of rho g H."""
     dx, radius, height, g = 0.005, 0.1, 0.2, 9.81
     walls = f"""
 &particles
@@ -232,8 +232,8 @@ def test_ring_column_at_rest_with_the_silo_viscosity(tmp_path):
     """bench/axis_stability.py's elastic column (the pellets' K and G, 0.01 m rings) on a mirror
     floor in a mirror wall under gravity: at the silo cases' alpha = 0.5 the rings stay at rest
     for 20 ms (largest radial speed below 1e-3 m/s; 1.5e-5 measured), as the plane column does
-    without viscosity. Below alpha 0.5 the rings next to the axis are unstable (issue 6; the
-    bench records the growth rates): this guards the operating point the silo relies on."""
+    without viscosity. Below alpha 0.5 the rings next to the axis are unstable (bench/axis_stability.py
+    records the growth rates): this guards the operating point the silo relies on."""
     import sys
     from pathlib import Path
 

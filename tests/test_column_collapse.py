@@ -1,5 +1,5 @@
 """Granular column collapse (cases/column_collapse_2d.nml; Bui et al. 2008, Nguyen et al. 2017;
-../shared/VALIDATION.md sect. 6), Drucker-Prager on walls of virtual particles.
+docs/validation.md), Drucker-Prager on walls of virtual particles.
 
 The default suite runs the shipped case coarsely and a known-bad time step; the scaling laws at
 aspect ratios 0.5, 1 and 2 are checked by the `validation` runs (pytest -m validation; run by
@@ -71,7 +71,7 @@ def test_time_step_past_the_limit_fails_detectably():
 @pytest.mark.validation
 @pytest.mark.parametrize("aspect", [0.5, 1.0, 2.0])
 def test_collapse_follows_the_scaling_laws(aspect):
-    """Issue 5's check at 1.875 mm (15 to 40 minutes each on one core). Measured on commit
+    """The scaling-law check at 1.875 mm (15 to 40 minutes each on one core). Measured on commit
     dd031ff (README): a = 0.5 h/h0 0.993; a = 1 h/h0 0.679, d/d0 3.68 (-13.5 % of 4.25); a = 2
     h/h0 0.444, d/d0 6.99 (-4.2 % of 7.30). At 2.5 mm the run-out at a = 1 was 15.5 % short."""
     spacing = 0.001875
@@ -80,7 +80,7 @@ def test_collapse_follows_the_scaling_laws(aspect):
     run_out, at_wall, speed = final_profile(results, spacing)
     height_ratio, run_out_ratio = nguyen_laws(aspect)
     assert speed < 0.05
-    # issue 5: within 15% of the laws
+    # within 15% of the laws (docs/validation.md)
     assert at_wall / height == pytest.approx(height_ratio, rel=0.15)
     if run_out_ratio is not None:
         assert run_out / width == pytest.approx(run_out_ratio, rel=0.15)

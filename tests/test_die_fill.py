@@ -1,13 +1,12 @@
-"""Dies filled from a moving shoe (cases/make_die_fill.py; issue 7).
+"""Dies filled from a moving shoe (cases/make_die_fill.py).
 
 The simple die at the coarse spacing of 1 mm (five particles across the die): not the
 fill-ratio validation (that needs 0.5 mm or finer: see the generator's docstring); it checks
-that the die fills and keeps its powder, the symptoms of issue 7's earlier state (the die
-emptied again after 0.1 s, from a fill ratio of 0.33 to 0.07, and powder left the table at up
-to 1 m/s).
+that the die fills and keeps its powder, which a broken wall or density update shows at once (the die
+empties again, or powder leaves the table).
 
 The stepped die (23 x 23 mm, a 14 x 11 mm block on its floor, 200 mm/s) against the section
-densities Wu & Cocks measured (thesis Paper B, Table 1; VALIDATION.md sect. 8), in both
+densities Wu & Cocks measured (thesis Paper B, Table 1; docs/validation.md), in both
 directions: at 0.75 mm in the suite, at 0.5 mm behind the `validation` marker."""
 import os
 import subprocess
@@ -124,7 +123,7 @@ def test_stepped_die_section_densities_at_0_75_mm(sphsim, tmp_path):
 
 @pytest.mark.validation
 def test_stepped_die_section_densities_at_0_5_mm(sphsim, tmp_path):
-    """Issue 7's check at 0.5 mm (six particles across the narrow section; about 3 minutes
+    """The section-density check at 0.5 mm (six particles across the narrow section; about 3 minutes
     a direction): in both directions the bottom narrow section has the lowest density, as the
     experiments show, and each section is within 3 % of the measured value (measured: WN 0.998
     / 0.981 / 1.003, NW 0.999 / 0.960 / 1.005)."""

@@ -1,6 +1,6 @@
 """Single-element tests of the Drucker-Prager point update (Bui et al. 2008 form; see
 fortran/src/materials/drucker_prager.f90), driven along velocity-gradient paths from Python with
-the same routines the solver uses. Material: the column-collapse sand of VALIDATION.md sect. 6
+the same routines the solver uses. Material: the column-collapse sand of Bui et al. 2008 (IJNAMG 32)
 (E = 5.84 MPa, nu = 0.3, phi = 19.8 deg), with a cohesion where a test needs one."""
 import math
 

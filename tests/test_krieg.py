@@ -1,5 +1,5 @@
 """Single-element tests of the Krieg soil/concrete point update with the pellet data of thesis
-Paper A, Table 1 (../shared/VALIDATION.md sect. 5): G = 7.0 MPa, K = 32.0 MPa, a0 = 0,
+Paper A, Table 1 (Krieg 1972; docs/validation.md): G = 7.0 MPa, K = 32.0 MPa, a0 = 0,
 a1 = 7.8e3 Pa, a2 = 0.3164, loading curve (0, 0), (0.0105, 240 kPa), (0.0180, 480 kPa)."""
 import numpy as np
 import pytest

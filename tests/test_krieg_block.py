@@ -1,6 +1,6 @@
 """The Krieg model in the solver: a 1D column of pellets (uniaxial strain by construction)
 compressed by a piston of wall particles and unloaded again, against the single material point
-driven along the same strain path (issue 5: within 2%). Pellet data of thesis Paper A, Table 1."""
+driven along the same strain path (within 2%). Pellet data of thesis Paper A, Table 1."""
 import numpy as np
 import pytest
 
@@ -80,7 +80,7 @@ def test_column_follows_the_material_point(api, column):
         p_ref = np.interp(eps_v[frames], e[order], p_point[branch][order])
         s_ref = np.interp(eps_v[frames], e[order], stress[branch, 0][order])
         scale = np.abs(p_point).max()
-        # issue 5: the block agrees with the material point within 2%
+        # the block agrees with the material point within 2%
         assert np.all(np.abs(p[frames] - p_ref) <= 0.02 * scale), (p[frames], p_ref)
         assert np.all(np.abs(sxx[frames] - s_ref) <= 0.02 * np.abs(stress[:, 0]).max())
     # loading on the curve, unloading with slope K
@@ -149,7 +149,7 @@ def test_block_deforms_homogeneously_in_the_middle(block):
 
 
 def test_block_in_compression_and_shear_follows_the_material_point(block):
-    """Issue 5: the SPH block agrees with the single material point within 2 %, here along the
+    """The SPH block agrees with the single material point within 2 %, here along the
     strain path measured in the block's middle (fitted F; eps_v as the block integrated it)."""
     from pysph_fortran.element import krieg_point, velocity_gradients
     results, path = block

@@ -1,5 +1,5 @@
-"""The die-filling powder (Distaloy AE, Drucker-Prager with a separation density; VALIDATION.md
-sect. 8) against walls of virtual particles with Coulomb friction: at rest in a die under
+"""The die-filling powder (Distaloy AE, Drucker-Prager with a separation density; thesis
+Paper B) against walls of virtual particles with Coulomb friction: at rest in a die under
 gravity, sliding on a table, dropped into a die, and sliding over the die's edge (a convex
 corner block). At 1 mm spacing, summation density (the form cases/make_die_fill.py writes)
 unless a test says otherwise."""

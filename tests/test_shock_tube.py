@@ -1,12 +1,12 @@
 """Validation: the Liu & Liu shock tube against the exact Riemann solution, and convergence
-of the standard Sod problem (../shared/VALIDATION.md sect. 1)."""
+of the standard Sod problem (Liu & Liu 2003, sect. 4; Sod 1978; docs/validation.md)."""
 import numpy as np
 import pytest
 
 import pysph_fortran as pf
 from pysph_fortran.riemann import l1_density_error
 
-# L1 density error of the original Liu & Liu Fortran code on this set-up (VALIDATION.md sect. 1,
+# L1 density error of the original Liu & Liu Fortran code on this set-up (docs/validation.md,
 # measured with gfortran -O2): ours must be lower.
 LIU_LIU_L1 = 0.0137
 

@@ -2,7 +2,7 @@
 friction, gate opening, particle removal and the Krieg model working together; and the wall
 pressure of the full-size silo's settled fill (cases/silo_axisymmetric.nml as one block at twice
 its wall spacing) against Janssen's. The discharge against Beverloo belongs to the full-size
-silo (issue 6, bench)."""
+silo (bench/silo.py)."""
 import numpy as np
 import pytest
 
@@ -16,7 +16,7 @@ BULK_DENSITY = 2260.0     # kg/m3, the pellets (thesis Paper A)
 
 
 def beverloo_rate(outlet_diameter, particle_diameter=0.012, c=0.58, k=1.5, rho=BULK_DENSITY, g=9.81):
-    """Beverloo's mass discharge rate W = C rho_b sqrt(g) (D0 - k d)^(5/2) [kg/s] (VALIDATION.md 7)."""
+    """Beverloo's mass discharge rate W = C rho_b sqrt(g) (D0 - k d)^(5/2) [kg/s] (Beverloo, Leniger & van de Velde 1961)."""
     return c * rho * np.sqrt(g) * (outlet_diameter - k * particle_diameter) ** 2.5
 
 
@@ -73,7 +73,7 @@ def wall_stresses(frame, radius, dx):
 
 
 def janssen_comparison(frame, radius, dx, fill_height, friction):
-    """The settled fill's wall pressure against Janssen's (issue 6), from wall_stresses: K measured
+    """The settled fill's wall pressure against Janssen's, from wall_stresses: K measured
     from the stresses (least-squares ratio of the wall pressure to the section's mean vertical
     stress over the rows more than two spacings from the top and the floor), Janssen's wall
     pressure for that K and the wall friction, the largest relative difference from it below a
@@ -160,7 +160,7 @@ def test_funnel_flow_draws_the_centre_down_first(silo):
     # has come by 1 s depends on round-off: a change of the kernel's arithmetic alone (same
     # formula, another order of operations) moved it from 10.2 mm to 3.9 mm, the wall's staying
     # under 0.1 mm; hence 2 mm and the ratio to the wall. (With the settling that slides the
-    # silo wall up, session 7: 3.8 mm, the wall 0.08 mm.)
+    # silo wall up: 3.8 mm, the wall 0.08 mm.)
     assert drop[centre & upper].mean() > 0.002
     assert drop[centre & upper].mean() > 20 * max(drop[wall & upper].mean(), 1e-5)
 
@@ -270,13 +270,13 @@ def test_settled_fill_carries_its_weight_on_the_wall_friction():
     after_stop = results.frame(int(np.argmin(np.abs(times - 0.4))))
     assert np.array_equal(after_stop["y"][shell], last["y"][shell])
     assert measured["mobilised_friction"] > 0.9 * wall["friction"]
-    # a guard at this spacing (10.8 % measured); the 10 % of issue 6 at the bench's spacing below
+    # a guard at this spacing (10.8 % measured); the 10 % acceptance band at the bench's spacing below
     assert measured["worst"] < 0.12
 
 
 @pytest.mark.validation
 def test_full_size_silo_wall_pressure_is_janssens():
-    """Issue 6: the wall pressure before the gate opens within 10 % of Janssen's for the wall
+    """The wall pressure before the gate opens within 10 % of Janssen's for the wall
     friction and the K measured from the stresses, at the full-size silo's wall spacing (0.05 m,
     as one block, up to the end of the damping; about 40 s). Measured 9.9 % (K 0.538, friction
     mobilised 0.29): little margin."""

@@ -1,5 +1,5 @@
 """Solids with strength: material point updates, the rigid wall, the Taylor bar and the rubber
-rings (../shared/VALIDATION.md sects. 3 and 4)."""
+rings (Gray, Monaghan & Swift 2001; Wilkins & Guinan 1973; docs/validation.md)."""
 from pathlib import Path
 
 import numpy as np
@@ -95,7 +95,7 @@ def taylor_bar(tmp_path_factory):
 
 
 def test_taylor_bar_final_length(taylor_bar):
-    # VALIDATION.md sect. 4: L/L0 0.72-0.80 at this coarse resolution (12 particles across);
+    # docs/validation.md (Taylor bar): L/L0 0.72-0.80 at this coarse resolution (12 particles across);
     # lengths measured between the outer particle surfaces (centre + spacing/2).
     half = 0.5 * 0.6333333333333333e-3
     first, last = taylor_bar.frame(0), taylor_bar.frame(-1)
@@ -240,9 +240,9 @@ def plate_period(case_path, t_end=0.65):
 
 @pytest.mark.validation
 def test_oscillating_plate_period(cases):
-    # Thin-plate theory: T = 0.2541 s (VALIDATION.md sect. 2); the plane-strain continuum by
+    # Thin-plate theory: T = 0.2541 s (Gray, Monaghan & Swift 2001); the plane-strain continuum by
     # finite elements: 0.2552 s (bench/oscillating_plate.py). The shipped case (6 across, total
-    # Lagrangian with the quadratic correction) gives about +5.5 %; issue 4's 3 % is checked at
+    # Lagrangian with the quadratic correction) gives about +5.5 %; the 3 % band is checked at
     # 14 across in tests/test_total_lagrangian.py. (The updated form with artificial stress 0.3
     # stayed 5-6 % long at 6, 10 and 14 across.) This guards the shipped case: within 7 %.
     period, periods = plate_period(cases / "oscillating_plate_2d.nml")

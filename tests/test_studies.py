@@ -1,4 +1,4 @@
-"""Studies (issue 8): the &reference group, the error metrics, the variants, the accuracy-speed
+"""Studies: the &reference group, the error metrics, the variants, the accuracy-speed
 study and the stability study, and the failure detectors they rely on."""
 import json
 
@@ -72,7 +72,7 @@ def test_riemann_metric_agrees_with_the_validation_test(shock_tube):
     measured = metrics.evaluate(shock_tube)
     assert measured["metric"] == "riemann_l1"
     assert measured["error"] == pytest.approx(expected, rel=1e-9)
-    assert 0.005 < measured["error"] < 0.0137       # the Liu & Liu code's 0.0137 (VALIDATION.md sect. 1)
+    assert 0.005 < measured["error"] < 0.0137       # the Liu & Liu code's 0.0137 (docs/validation.md)
 
 
 def test_length_ratio_of_a_bar_that_does_not_move_is_one(tmp_path):

@@ -2,7 +2,7 @@
 neighbours of the initial configuration with corrected kernel gradients taken there. Checked:
 the deformation gradient is exact for a linear motion, a free block keeps its momentum, results
 do not depend on the thread count, what the form does not model is refused, and the oscillating
-plate's period (issue 4: within 3 % of 0.2541 s, converging; bench/oscillating_plate.py)."""
+plate's period (within 3 % of 0.2541 s, converging; bench/oscillating_plate.py)."""
 import sys
 from pathlib import Path
 
@@ -174,7 +174,7 @@ def test_what_total_lagrangian_does_not_model_is_refused(tmp_path, edit, message
 
 @pytest.mark.validation
 def test_plate_period_within_three_percent(tmp_path):
-    # Issue 4: within 3 % of thin-plate theory's 0.2541 s (plane-strain FE: 0.2552 s) at the
+    # Within 3 % of thin-plate theory's 0.2541 s (plane-strain FE: 0.2552 s) at the
     # test's resolution, 14 particles across (bench/oscillating_plate.py: 6 / 10 / 14 across
     # converge toward it). About 3 minutes.
     from test_solids import plate_period

@@ -103,7 +103,7 @@ def test_block_slides_at_g_sin_minus_mu_cos(tmp_path, friction, degrees):
     t, x, _, _ = block_track(results)
     expected = G * (math.sin(theta) - friction * math.cos(theta))
     measured = fitted_acceleration(t, x, 0.05)
-    # issue 5: within 5% of g (sin theta - mu cos theta)
+    # within 5% of g (sin theta - mu cos theta)
     assert measured == pytest.approx(expected, rel=0.05), (measured, expected)
 
 
@@ -257,7 +257,7 @@ def cylinder_column_case(tmp_path, column="  layout = 'rings'\n", wall="  wall_f
 
 
 def test_static_column_in_a_3d_cylindrical_wall(tmp_path):
-    """A round wall in 3D (issue 5: walls from cylinders): rings of wall particles whose normals
+    """A round wall in 3D (walls from cylinders): rings of wall particles whose normals
     point at the axis hold the column without a leak, and, frictionless, leave its whole weight to
     the floor: every layer's mean vertical stress is rho g depth within 2 % of rho g H."""
     results = run(cylinder_column_case(tmp_path))

@@ -108,7 +108,7 @@ contains
   !> cubic spline in 2D at h = 1.2 dx; rings: eta, from the planar kernel). A grain in a loosening
   !> stream whose neighbours also loosen has its continuity rate weighted by their cell areas
   !> m_j / eta_j, which grow as their densities fall: in the silo's outlet stream a ring next to
-  !> the axis went from 27 to 2e-4 kg/m3 in 18 steps and its acceleration then was NaN (issue 6).
+  !> the axis went from 27 to 2e-4 kg/m3 in 18 steps and its acceleration then was NaN.
   !> Its stress is nil by then (the tension cut-off), so the floor only bounds its weight in the
   !> neighbours' sums.
   pure real(dp) function density_floor(p, i, self_weight) result(floor)

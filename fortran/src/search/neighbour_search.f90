@@ -142,7 +142,7 @@ contains
   !> Side of the position code's boxes: box_factor h_max, or with box_factor = 0 the territory
   !> radius (kappa + skin) h_max. Each pair is found once, from the particle earlier in code
   !> order, in the rows of boxes after its own; with boxes as wide as the territory, that is 5
-  !> rows of 3 boxes in 3D. Measured with api_time_search (session 8), a full search takes 8-16 %
+  !> rows of 3 boxes in 3D. Measured with api_time_search, a full search takes 8-16 %
   !> less than with the thesis's 1.5 h (a 1e6 lattice, a 73 000-particle Taylor bar, a 2D
   !> lattice of 4.9e5); the time steps of a Taylor bar take 2-3 % more. Boxes are no smaller than
   !> 1/30 of the territory radius, so that a territory spans at most 61 x 61 rows of boxes
