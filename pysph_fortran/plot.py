@@ -336,9 +336,16 @@ def _plot_field_row(fig, results, frames, field, norm, extent) -> None:
 def _plot_1d(fig, results, frames, exact, extent) -> None:
     axes = fig.subplots(2, 2, sharex=True).ravel()
     several = len(frames) > 1
+    # An exact solution may hold over part of the particles only (a Riemann problem's: away
+    # from the tube's free ends); then the view is that part, so SPH and exact solution are
+    # compared where both describe the same flow. The latest frame's range is the narrowest.
+    shown = None
+    if exact is not None and hasattr(exact, "valid_range"):
+        shown = exact.valid_range(max(results.time(k) for k in frames))
     for number, k in enumerate(frames):
         data = results.frame(k)
-        x = data["x"]
+        inside = slice(None) if shown is None else (data["x"] >= shown[0]) & (data["x"] <= shown[1])
+        x = data["x"][inside]
         t = results.time(k)
         colour = f"C{number % 10}" if several else "tab:blue"
         solution = None
@@ -351,12 +358,24 @@ def _plot_1d(fig, results, frames, exact, extent) -> None:
                 ax.plot(x_line, solution[key], color="black", lw=1.2, zorder=1,
                         label="exact" if number == 0 else None)
             if name in data:
-                ax.scatter(x, data[name], s=size, color=colour, zorder=2,
+                ax.scatter(x, data[name][inside], s=size, color=colour, zorder=2,
                            label=f"t = {t:.4g} s" if several else "SPH")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
             if extent is not None and name in extent:
                 ax.set_ylim(extent[name])
+    if shown is not None:
+        window = getattr(exact, "window", None)
+        for ax in axes:
+            ax.set_xlim(shown)
+            if window is not None:
+                for edge in window:
+                    ax.axvline(edge, color="0.5", lw=0.8, ls="--", zorder=0,
+                               label="error window" if ax is axes[0] and edge == window[0] else None)
+        # constrained layout keeps the figure's x label clear of the panels' own
+        fig.supxlabel(f"shown: {shown[0]:.3g} < x < {shown[1]:.3g} m, where the exact solution of "
+                      "the infinite tube holds (the free ends' waves have not arrived)",
+                      fontsize="small", color="0.3")
     if extent is not None and "x" in extent:
         axes[0].set_xlim(extent["x"])
     for ax in axes[2:]:
@@ -641,6 +660,18 @@ def shock_tube_exact(case: Case | None):
     if not (still or str(case.name or "").lower() in SHOCK_TUBE_NAMES):
         return None
     x0 = _first(left.get("x_max"))
+    ends = (_first(left.get("x_min")), _first(right.get("x_max")))
+    speeds = [np.sqrt(gamma * p / rho) for rho, _, p in states]
+    reference = case.reference or {}
+    window = reference.get("window") if str(reference.get("metric", "")) == "riemann_l1" else None
+
+    def valid_range(t):
+        """Where the solution of the infinite tube holds at time t: the particles' free ends
+        send disturbances inward along the characteristics dx/dt = u +- c of the gas at rest."""
+        t = max(float(t), 0.0)
+        low = ends[0] + (states[0][1] + speeds[0]) * t
+        high = ends[1] + (states[1][1] - speeds[1]) * t
+        return (low, high) if low < high else ends
 
     def exact(x, t):
         if t <= 0.0:  # the initial discontinuity itself
@@ -652,4 +683,6 @@ def shock_tube_exact(case: Case | None):
 
         return exact_solution(x, t, states[0], states[1], gamma, x0)
 
+    exact.valid_range = valid_range
+    exact.window = None if window is None else tuple(float(w) for w in window)
     return exact
