@@ -12,10 +12,17 @@ from conftest import REPO, run_sphsim
 CLI = [str(Path(sys.executable).parent / "pysph-fortran")]
 
 
-def test_cases_readme_is_generated_from_the_parameter_table():
+def test_case_reference_is_generated_from_the_parameter_table():
     generated = run_sphsim("--describe", "--markdown", check=True).stdout
-    committed = (REPO / "cases" / "README.md").read_text()
-    assert committed == generated, "regenerate with: sphsim --describe --markdown > cases/README.md"
+    committed = (REPO / "docs" / "cases.md").read_text()
+    assert committed == generated, "regenerate with: sphsim --describe --markdown > docs/cases.md"
+
+
+def test_cases_index_lists_every_shipped_case_and_points_to_the_reference(cases):
+    index = (cases / "README.md").read_text()
+    assert "../docs/cases.md" in index
+    for path in cases.glob("*.nml"):
+        assert f"`{path.name}`" in index, path.name
 
 
 def test_describe_lists_every_parameter_the_reader_accepts(cases):
