@@ -150,8 +150,8 @@ def test_cli_advise_text_json_and_exit_codes(tmp_path, capsys):
     assert main(["advise", str(tmp_path / "missing.nml")]) == 2
 
 
-def test_readme_example_is_the_current_output():
-    readme = (REPO / "README.md").read_text()
+def test_documented_example_is_the_current_output():
+    readme = (REPO / "docs" / "studies.md").read_text()
     example = readme.split("$ pysph-fortran advise cases/taylor_bar_3d.nml\n", 1)[1].split("```", 1)[0]
     current = format_advice(advise(CASES / "taylor_bar_3d.nml"))
     # the closing note names where the constants came from, which depends on the directory

@@ -28,3 +28,13 @@ def test_python_guide_examples_run(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "tube.png").stat().st_size > 10_000
     # the block built from nothing falls freely: its mean speed is -g t to within 5 %
     assert abs(namespace["vy"].mean() / (-9.81 * 0.002) - 1.0) < 0.05
+
+
+def test_readme_python_example_runs(tmp_path, monkeypatch):
+    blocks = code_blocks(REPO / "README.md")
+    assert len(blocks) == 1 and len(blocks[0].splitlines()) <= 12
+    (tmp_path / "cases").symlink_to(REPO / "cases")
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "readme"}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)
+    assert namespace["results"].status == "completed" and (tmp_path / "sod.png").exists()
