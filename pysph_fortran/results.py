@@ -377,5 +377,25 @@ def _xdmf_grid(prefix: str, name: str, time: float, fields: dict) -> list:
                   f'Dimensions="{n} {dim}">']
         lines += ["            " + item(c) for c in components]
         lines += ["          </DataItem>", "        </Attribute>"]
+    stored = {"p", "sxx", "syy", "szz", "sxy"} | ({"syz", "szx"} if dim == 3 else set())
+    if dim >= 2 and stored <= set(fields):
+        # Cauchy stress s - p I in XDMF's Tensor6 order xx, xy, xz, yy, yz, zz; plane strain's
+        # out-of-plane shears are zero ($0 - $0 of sxx)
+        def normal(name):
+            return [f'            <DataItem ItemType="Function" Function="$0 - $1" Dimensions="{n}">',
+                    "              " + item(name), "              " + item("p"), "            </DataItem>"]
+
+        def shear(name):
+            if name in fields:
+                return ["            " + item(name)]
+            return [f'            <DataItem ItemType="Function" Function="$0 - $0" Dimensions="{n}">',
+                    "              " + item("sxx"), "            </DataItem>"]
+
+        lines += ['        <Attribute Name="stress" AttributeType="Tensor6" Center="Node">',
+                  '          <DataItem ItemType="Function" Function="JOIN($0, $1, $2, $3, $4, $5)" '
+                  f'Dimensions="{n} 6">']
+        lines += normal("sxx") + shear("sxy") + shear("szx" if dim == 3 else "") + normal("syy")
+        lines += shear("syz" if dim == 3 else "") + normal("szz")
+        lines += ["          </DataItem>", "        </Attribute>"]
     lines.append("      </Grid>")
     return lines

@@ -7,8 +7,9 @@ X_Y / X_Y_Z geometry from the separate coordinate datasets, the implicit 0..n-1 
 a Polyvertex topology and JOIN functions, so that the results file needs no extra arrays for
 it. So meshio's TimeSeriesReader parses the sidecar (Xdmf version, temporal collection, its
 grids) and reads every plain HDF DataItem with its own DataItem reader, which resolves
-`<file>:/<path>` relative to the sidecar; the two Function constructs (1D y = $0 - $0, the
-velocity JOIN) are evaluated here from their child items as meshio reads them. The rest of the
+`<file>:/<path>` relative to the sidecar; the Function constructs (1D y = $0 - $0, the
+velocity and stress JOINs, a stress's s_ii - p) are evaluated here from their child items as
+meshio reads them. The rest of the
 layout is checked with xml.etree against h5py.
 """
 import shutil
@@ -60,6 +61,8 @@ class Sidecar:
             function = item.get("Function")
             if function == "$0 - $0":
                 return children[0] - children[0]
+            if function == "$0 - $1":
+                return children[0] - children[1]
             assert function == "JOIN(" + ", ".join(f"${k}" for k in range(len(children))) + ")"
             return np.stack(children, axis=1)
         return self.reader._read_data_item(item)
@@ -123,8 +126,9 @@ def check_layout(h5_path):
                 assert f[dataset].dtype in (np.int32, np.float64)
                 assert (item.get("NumberType"), item.get("Precision")) == expected
             names = [a.get("Name") for a in grid.findall("Attribute")]
-            assert sorted(set(names) - {"velocity"}) == sorted(group.keys())
+            assert sorted(set(names) - {"velocity", "stress"}) == sorted(group.keys())
             assert ("velocity" in names) == (dim >= 2)
+            assert ("stress" in names) == (dim >= 2 and "sxx" in group)
     return len(grids)
 
 
@@ -188,7 +192,46 @@ def test_3d_geometry_and_velocity(tmp_path):
         sidecar.close()
 
 
-@pytest.mark.parametrize("make_case", [draining_line, gas_box])
+def elastic_block(dim):
+    """A 2D (plane strain) or 3D elastic block squeezed by its initial velocity field, so every
+    stress component and the pressure are non-zero after a few steps."""
+    size = [0.01] * dim
+    return pf.Case(
+        run=dict(name=f"block{dim}", dimension=dim, t_end=2.0e-5, output_interval=1.0e-5),
+        sph=dict(search="cell_list"),
+        materials=[dict(id=1, model="elastic", reference_density=1000.0, youngs_modulus=1.0e7,
+                        poisson_ratio=0.3)],
+        particles=[dict(shape="rectangle" if dim == 2 else "box", x_min=[0.0] * dim, x_max=size,
+                        spacing=0.002, density=1000.0,
+                        velocity=[-1.0, 0.5, 0.25][:dim])],
+    )
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_stress_is_a_tensor6_of_the_cauchy_stress(tmp_path, dim):
+    out = tmp_path / f"block{dim}.h5"
+    pf.run(elastic_block(dim), out=out).close()
+    _, frames, _ = load(out)
+    assert check_layout(out) == len(frames)
+    last = frames[-1]
+    assert np.abs(last["p"]).max() > 0 and np.abs(last["sxy"]).max() > 0
+    zero = np.zeros_like(last["p"])
+    # XDMF's Tensor6 order: xx, xy, xz, yy, yz, zz; plane strain has no out-of-plane shear
+    expected = np.stack([last["sxx"] - last["p"], last["sxy"], last["szx"] if dim == 3 else zero,
+                         last["syy"] - last["p"], last["syz"] if dim == 3 else zero,
+                         last["szz"] - last["p"]], axis=1)
+    root = ET.parse(xdmf_path(out)).getroot()
+    stress = [a for a in root.iter("Attribute") if a.get("Name") == "stress"]
+    assert len(stress) == len(frames) and all(a.get("AttributeType") == "Tensor6" for a in stress)
+    sidecar = Sidecar(xdmf_path(out))
+    try:
+        assert np.array_equal(sidecar.attribute(len(frames) - 1, "stress"), expected)
+    finally:
+        sidecar.close()
+
+
+@pytest.mark.parametrize("make_case", [draining_line, gas_box, lambda: elastic_block(2),
+                                       lambda: elastic_block(3)])
 def test_python_rewrite_equals_the_solvers_sidecar(tmp_path, make_case):
     # pysph_fortran.write_xdmf (for files without a sidecar) and the Fortran writer give the
     # same bytes: the layout has one definition, checked here

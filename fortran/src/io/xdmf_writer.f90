@@ -14,7 +14,11 @@
 !>   - every dataset of the frame as a scalar Node attribute (the coordinates too, to colour
 !>     by them), in name order (the order a reader of an existing file can reproduce: HDF5
 !>     lists a group's members by name), then in 2D and 3D a Vector attribute `velocity`
-!>     joined from vx, vy[, vz] (two components in 2D).
+!>     joined from vx, vy[, vz] (two components in 2D), and for solids a Tensor6 attribute
+!>     `stress`: the Cauchy stress sigma = s - p I (tension positive) joined in XDMF's Tensor6
+!>     order xx, xy, xz, yy, yz, zz from the stored deviator and pressure. The diagonal entries
+!>     are Function items `$0 - $1` of (s_ii, p); in 2D plane strain the out-of-plane shears are
+!>     zero, `$0 - $0` of sxx. Nothing is stored twice: every component is computed by the reader.
 !>
 !> The whole sidecar is rewritten after each frame has been flushed to the HDF5 file, to a
 !> temporary name that is then renamed over the old one. A run that fails or is killed at any
@@ -269,8 +273,75 @@ contains
       call put(unit, '          </DataItem>', status)
       call put(unit, '        </Attribute>', status)
     end if
+    if (has_stress(sidecar%names, dim)) call put_stress(unit, sidecar, group, n, dim, status)
     call put(unit, '      </Grid>', status)
   end subroutine put_frame
+
+  !> True if a frame holds every stored component of a solid's stress in this dimension: the
+  !> deviator sxx, syy, szz, sxy (2D plane strain; 3D adds syz, szx) and the pressure p.
+  logical function has_stress(names, dim)
+    character(len=*), intent(in) :: names(:)
+    integer, intent(in) :: dim
+
+    has_stress = .false.
+    if (dim < 2) return
+    has_stress = has_name(names, 'p') .and. has_name(names, 'sxx') .and. has_name(names, 'syy') .and. &
+      has_name(names, 'szz') .and. has_name(names, 'sxy')
+    if (dim == 3) has_stress = has_stress .and. has_name(names, 'syz') .and. has_name(names, 'szx')
+  end function has_stress
+
+  !> The Tensor6 attribute `stress` = s - p I, in XDMF's order xx, xy, xz, yy, yz, zz.
+  subroutine put_stress(unit, sidecar, group, n, dim, status)
+    integer, intent(in) :: unit, dim
+    type(xdmf_sidecar_t), intent(in) :: sidecar
+    character(len=*), intent(in) :: group, n
+    integer, intent(inout) :: status
+
+    call put(unit, '        <Attribute Name="stress" AttributeType="Tensor6" Center="Node">', status)
+    call put(unit, '          <DataItem ItemType="Function" Function="JOIN($0, $1, $2, $3, $4, $5)" ' // &
+      'Dimensions="' // n // ' 6">', status)
+    call put_normal(unit, sidecar, group, 'sxx', n, status)
+    call put(unit, '            ' // data_item(sidecar, group, 'sxy', n, .false.), status)
+    if (dim == 3) then
+      call put(unit, '            ' // data_item(sidecar, group, 'szx', n, .false.), status)
+    else
+      call put_zero(unit, sidecar, group, n, status)
+    end if
+    call put_normal(unit, sidecar, group, 'syy', n, status)
+    if (dim == 3) then
+      call put(unit, '            ' // data_item(sidecar, group, 'syz', n, .false.), status)
+    else
+      call put_zero(unit, sidecar, group, n, status)
+    end if
+    call put_normal(unit, sidecar, group, 'szz', n, status)
+    call put(unit, '          </DataItem>', status)
+    call put(unit, '        </Attribute>', status)
+  end subroutine put_stress
+
+  !> A normal stress s_ii - p, computed by the reader from the two stored datasets.
+  subroutine put_normal(unit, sidecar, group, name, n, status)
+    integer, intent(in) :: unit
+    type(xdmf_sidecar_t), intent(in) :: sidecar
+    character(len=*), intent(in) :: group, name, n
+    integer, intent(inout) :: status
+
+    call put(unit, '            <DataItem ItemType="Function" Function="$0 - $1" Dimensions="' // n // '">', status)
+    call put(unit, '              ' // data_item(sidecar, group, name, n, .false.), status)
+    call put(unit, '              ' // data_item(sidecar, group, 'p', n, .false.), status)
+    call put(unit, '            </DataItem>', status)
+  end subroutine put_normal
+
+  !> A zero component (the out-of-plane shears of plane strain), without storing zeros.
+  subroutine put_zero(unit, sidecar, group, n, status)
+    integer, intent(in) :: unit
+    type(xdmf_sidecar_t), intent(in) :: sidecar
+    character(len=*), intent(in) :: group, n
+    integer, intent(inout) :: status
+
+    call put(unit, '            <DataItem ItemType="Function" Function="$0 - $0" Dimensions="' // n // '">', status)
+    call put(unit, '              ' // data_item(sidecar, group, 'sxx', n, .false.), status)
+    call put(unit, '            </DataItem>', status)
+  end subroutine put_zero
 
   subroutine put_scalar(unit, sidecar, group, name, n, is_integer, status)
     integer, intent(in) :: unit
