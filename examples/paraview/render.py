@@ -30,10 +30,11 @@ view.ViewSize = [900, 500]
 view.ViewTime = times[-1]
 display = simple.Show(reader, view)
 display.SetRepresentationType("Points")
-display.PointSize = 3.0
+display.PointSize = 4.0
 simple.ColorBy(display, ("POINTS", field, "Magnitude"))
 display.RescaleTransferFunctionToDataRange(True, False)
 display.SetScalarBarVisibility(view, True)
 view.InteractionMode = "2D"
 view.ResetCamera()
+simple.GetActiveCamera().Zoom(1.3)           # the scene fills the picture
 simple.SaveScreenshot(png, view, ImageResolution=[900, 500])
