@@ -32,7 +32,7 @@ import make_die_fill  # noqa: E402
 SPEEDS = (0.15, 0.2, 0.25, 0.3, 0.35)
 READINGS = ("p", "I1", "q")
 #: not readings: the friction coefficient alpha of f = sqrt(J2) + alpha I1 - d between the
-#: readings q (0.129) and p (0.223), at the three speeds of the issue's check, to show how the
+#: readings q (0.129) and p (0.223), at the three speeds of the fill-ratio check, to show how the
 #: fill ratio's slope over speed depends on the strength
 SENSITIVITY_ALPHAS, SENSITIVITY_SPEEDS = (0.17,), (0.2, 0.25, 0.3)
 LABELS = {"p": "k p (alpha = k/3)", "I1": "k I1 (alpha = k)", "q": "q = d + k p (alpha = k/(3 sqrt 3))"}

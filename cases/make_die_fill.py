@@ -29,15 +29,7 @@ d + k p, alpha = k / (3 sqrt 3), k_dp = d / sqrt 3 (READINGS).
 
 State. The case runs to the end with summation density (default) and, checked at 1 mm,
 with continuity density; the powder flows into the die, stays on its floor and settles (at
-2900-3150 kg/m3 in the die; none passes a wall or falls off the table). Fixed on the way (see git
-log): a particle pushed back onto the die floor in a floor corner was level with the edge of the
-side wall's lowest cell and crept under that wall (1 mm in the debug build's run;
-keep_out_of_walls now checks again from the corrected position), powder loosened in the stream
-stored its recompaction as pressure (60 kPa on landing, thrown out of the die), a stressless grain
-stored compression and was fired off when it regained contact, the die's edge blocks pushed along
-one diagonal normal (sliding past the edge read as expansion: continuity density 3150 -> 400
-kg/m3, and cracks in packed powder), and the table ended short of the shoe's final position (with
-a longer settling, powder pushed off its far end fell at g; likely the "1 m/s" of earlier notes).
+2900-3150 kg/m3 in the die; none passes a wall or falls off the table).
 Still open: stream particles that meet a wall without stress are put back by keep_out_of_walls
 (10^5 returns per run); a few particles ride under the shoe's walls on the table surface; and a
 grain landing on the die floor can carry a pressure its density does not show (1 mm, 250 mm/s: one
