@@ -47,3 +47,33 @@ def test_no_numbered_labels_of_past_work_outside_the_changelog():
 def test_no_file_points_outside_the_repository():
     found = offending_lines(OUTSIDE)
     assert not found, "cite docs/validation.md and the published source instead:\n" + "\n".join(found)
+
+
+LINK = re.compile(r"\]\(([^)\s]+)\)")
+
+
+def anchors(markdown):
+    """GitHub's heading anchors: lower case, punctuation dropped, spaces to hyphens."""
+    found = set()
+    for line in markdown.splitlines():
+        if line.startswith("#"):
+            title = line.lstrip("#").strip().lower()
+            found.add(re.sub(r"[^\w\- ]", "", title).replace(" ", "-"))
+    return found
+
+
+def test_documentation_links_resolve_inside_the_repository():
+    pages = [REPO / "README.md", REPO / "cases" / "README.md", REPO / "bench" / "README.md",
+             *sorted((REPO / "docs").glob("*.md"))]
+    broken = []
+    for page in pages:
+        for target in LINK.findall(page.read_text()):
+            if target.startswith(("http://", "https://", "mailto:")):
+                continue
+            path, _, anchor = target.partition("#")
+            resolved = (page.parent / path).resolve() if path else page
+            if not resolved.exists() or REPO.resolve() not in (resolved, *resolved.parents):
+                broken.append(f"{page.relative_to(REPO)}: {target}")
+            elif anchor and resolved.suffix == ".md" and anchor not in anchors(resolved.read_text()):
+                broken.append(f"{page.relative_to(REPO)}: {target} (no such heading)")
+    assert not broken, "\n".join(broken)
