@@ -1,5 +1,5 @@
-"""Validation bench: metal powder die filling from a moving shoe (issue 7; thesis Paper B;
-../shared/VALIDATION.md sect. 8).
+"""Validation bench: metal powder die filling from a moving shoe (thesis Paper B;
+Wu & Cocks's experiments; docs/validation.md).
 
     python bench/die_fill.py [--spacing 0.5e-3] [--workers 2] [--parts simple,stepped] [--out bench/results]
 
@@ -32,7 +32,7 @@ import make_die_fill  # noqa: E402
 SPEEDS = (0.15, 0.2, 0.25, 0.3, 0.35)
 READINGS = ("p", "I1", "q")
 #: not readings: the friction coefficient alpha of f = sqrt(J2) + alpha I1 - d between the
-#: readings q (0.129) and p (0.223), at the three speeds of the issue's check, to show how the
+#: readings q (0.129) and p (0.223), at the three speeds of the fill-ratio check, to show how the
 #: fill ratio's slope over speed depends on the strength
 SENSITIVITY_ALPHAS, SENSITIVITY_SPEEDS = (0.17,), (0.2, 0.25, 0.3)
 LABELS = {"p": "k p (alpha = k/3)", "I1": "k I1 (alpha = k)", "q": "q = d + k p (alpha = k/(3 sqrt 3))"}
@@ -132,7 +132,7 @@ def plot_fill(rows, image):
         label = LABELS.get(reading, reading + ", d (sensitivity, not a reading)")
         ax.plot([r["speed"] * 1e3 for r in mine], [r["delta"] for r in mine], marker + "--", label=f"SPH, {label}")
     ax.fill_between(v * 1e3, [0.9 * reference_fill(s) for s in v], [1.1 * reference_fill(s) for s in v],
-                    color="0.85", zorder=0, label="reference +/- 10 % (issue 7)")
+                    color="0.85", zorder=0, label="reference +/- 10 % (the acceptance band)")
     ax.set_xlabel("shoe speed (mm/s)")
     ax.set_ylabel("fill ratio")
     ax.set_ylim(0.0, 1.1)

@@ -30,8 +30,8 @@ def test_taylor_bar_3d_is_exactly_axisymmetric_and_much_cheaper():
     # the axisymmetric twin at the same spacing: 6 rings across the radius, 40 along the bar
     assert axi["particles"] == 240
     # as much cheaper as measured: bench/results/taylor_axisymmetric.json's runs at this spacing
-    # (12 across, 2 threads) within a factor 2 (the cost model's accuracy); issue 6's 10x is a
-    # measured claim, checked on the side-by-side runs at every spacing (session 11: 10.5x at
+    # (12 across, 2 threads) within a factor 2 (the cost model's accuracy); the 10x of the
+    # axisymmetric form is a measured claim, checked on the side-by-side runs at every spacing (10.5x at
     # 12 across, where the estimate from the timings of 1-2 s runs says 9.4x on 2 threads)
     assert axi["speedup"]["2"] > 5 and axi["speedup"]["1"] > 10
     bench = json.loads((BENCH / "taylor_axisymmetric.json").read_text())
@@ -150,8 +150,8 @@ def test_cli_advise_text_json_and_exit_codes(tmp_path, capsys):
     assert main(["advise", str(tmp_path / "missing.nml")]) == 2
 
 
-def test_readme_example_is_the_current_output():
-    readme = (REPO / "README.md").read_text()
+def test_documented_example_is_the_current_output():
+    readme = (REPO / "docs" / "studies.md").read_text()
     example = readme.split("$ pysph-fortran advise cases/taylor_bar_3d.nml\n", 1)[1].split("```", 1)[0]
     current = format_advice(advise(CASES / "taylor_bar_3d.nml"))
     # the closing note names where the constants came from, which depends on the directory
