@@ -1,6 +1,7 @@
 py.install_sources(
   '__init__.py',
   'advise.py',
+  'calibrate.py',
   'case.py',
   'cli.py',
   'element.py',

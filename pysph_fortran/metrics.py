@@ -28,7 +28,7 @@ import numpy as np
 from .case import Case
 from .results import Results
 
-__all__ = ["METRICS", "VERSION", "evaluate", "reference_of"]
+__all__ = ["METRICS", "VERSION", "evaluate", "measure", "reference_of"]
 
 #: Changes whenever a metric's definition changes, so studies evaluate their kept runs again.
 VERSION = 2
@@ -145,6 +145,18 @@ _MEASURES = {
     "runout_ratio": lambda r, c, ref: float(_column_ratios(r, c)[0]),
     "height_ratio": lambda r, c, ref: float(_column_ratios(r, c)[1]),
 }
+
+
+def measure(results: Results, metric: str, case: Case | None = None, options: dict | None = None) -> float:
+    """The value of one metric of a finished run, whatever the case's ``&reference`` says;
+    ``options`` are the metric's settings (``window`` for ``riemann_l1``)."""
+    if metric not in _MEASURES:
+        raise ValueError(f"unknown metric {metric!r}; one of: {', '.join(METRICS)}")
+    case = case if case is not None else results.case
+    value = _MEASURES[metric](results, case, dict(options or {}))
+    if not math.isfinite(value):
+        raise ValueError(f"{metric} is not finite ({value})")
+    return float(value)
 
 
 def evaluate(results: Results, case: Case | None = None) -> dict:
