@@ -177,6 +177,12 @@ class Parameter:
         return (f(value) - f(self.lower)) / (f(self.upper) - f(self.lower))
 
     def from_unit(self, u: float) -> float:
+        """The value at a fraction of the range; the start and the bounds come back exactly, so
+        that the start's case text is the one the spec gives."""
+        if u == self.to_unit(self.start):
+            return self.start
+        if u <= 0.0 or u >= 1.0:
+            return self.lower if u <= 0.0 else self.upper
         f = math.log10 if self.log else float
         q = f(self.lower) + float(u) * (f(self.upper) - f(self.lower))
         value = 10.0 ** q if self.log else q
@@ -814,6 +820,7 @@ def calibrate(spec_path, out_dir=None, workers: int | None = None, max_evaluatio
     table = {
         "spec": str(spec.path.resolve()),
         "case": str(spec.case_file or spec.builder),
+        "output": str(out_dir),
         "method": spec.method, "diff_step": spec.diff_step, "message": message,
         "parameters": [{"path": p.path, "start": p.start, "lower": p.lower, "upper": p.upper, "log": p.log,
                         "best": best["parameters"][p.path], "at_bound": best["unit"][k] in (0.0, 1.0)}

@@ -2,7 +2,8 @@
 
 Subcommands: ``run`` a case, ``info`` and ``plot`` a results file,
 ``study`` a family of variants of a case (accuracy against speed, stability),
-``advise`` on the leanest model form of a case and its cost, ``describe`` the case parameters.  Exit status: 0 success, 1 other failure
+``advise`` on the leanest model form of a case and its cost, ``calibrate`` case parameters
+against measurements, ``describe`` the case parameters.  Exit status: 0 success, 1 other failure
 (e.g. the compiled extension is missing), 2 bad case or usage, 3 the
 simulation failed, 4 a file could not be read or written.
 """
@@ -209,6 +210,35 @@ def build_parser() -> argparse.ArgumentParser:
     advise.add_argument("--json", action="store_true",
                         help="print the advice as a JSON object instead of text")
 
+    calib = commands.add_parser(
+        "calibrate", help="fit case parameters to measured values (bounded weighted least squares)",
+        description="Fit the parameters that SPEC names (case parameter paths with bounds) so that "
+        "the metrics of its experiments' runs match the measured values, weighted by their "
+        "uncertainties.  Runs go through sphsim, one thread each, --workers at a time; each run is "
+        "kept under OUT/runs/ by the hash of its case text, so a stopped calibration resumes and a "
+        "repeated one reruns nothing.  Writes OUT/calibration.json (every evaluation, the best "
+        "parameters, each experiment's residual, the Jacobian's singular values and the covariance), "
+        "OUT/calibration_fit.png and OUT/calibration_path.png.  A progress line per evaluation goes "
+        "to stderr.  A bad spec exits 2 naming its file and line.  The spec format: docs/calibrate.md.",
+    )
+    calib.add_argument("spec", metavar="SPEC.toml", type=Path, help="calibration spec (TOML)")
+    calib.add_argument(
+        "-o", "--output", metavar="OUT", type=Path,
+        help="folder for the runs, the JSON and the figures (default: [fit] output in the spec, "
+        "else ./SPEC's name without .toml)",
+    )
+    calib.add_argument("--workers", metavar="N", type=_positive_int,
+                       help="runs at a time (default: [fit] workers in the spec, else the number of cores)")
+    calib.add_argument("--max-evaluations", metavar="N", type=_positive_int,
+                       help="stop after N parameter points, finite-difference points included "
+                       "(default: [fit] max_evaluations, else 40)")
+    calib.add_argument("--time-limit", metavar="S", type=float,
+                       help="stop any run after S wall seconds and count it as failed "
+                       "(default: [fit] time_limit, else none)")
+    calib.add_argument("--check", action="store_true",
+                       help="only read and check the spec (parameters, bounds, metrics); run nothing")
+    calib.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+
     describe = commands.add_parser(
         "describe", help="list the case parameters",
         description="Print every case-file parameter with its type, default and meaning.",
@@ -356,6 +386,31 @@ def _cmd_advise(args) -> int:
     return 0
 
 
+def _cmd_calibrate(args) -> int:
+    from . import calibrate
+
+    if args.time_limit is not None and not args.time_limit > 0.0:
+        raise CaseError(f"--time-limit {args.time_limit}: must be positive")
+    if args.check:
+        spec = calibrate.load_spec(args.spec)
+        print(f"{args.spec}: {len(spec.parameters)} parameter(s), {len(spec.experiments)} experiment(s), "
+              f"method {spec.method}: the spec is valid")
+        return 0
+    table = calibrate.calibrate(args.spec, args.output, workers=args.workers,
+                                max_evaluations=args.max_evaluations, time_limit=args.time_limit,
+                                stream=None if args.quiet else "stderr")
+    best = ", ".join(f"{k} = {v:.6g}" for k, v in table["best"]["parameters"].items())
+    spread = table["uncertainty"]["standard_deviation"]
+    print(f"{table['message']}; {len(table['evaluations'])} evaluations, {table['runs']['new']} runs "
+          f"({table['runs']['kept']} kept from earlier)")
+    print(f"best: {best} (cost {table['best']['cost']:.4g}); standard deviations: "
+          + ", ".join(f"{k} {v:.3g}" for k, v in spread.items()))
+    print("singular values of the weighted Jacobian: "
+          + ", ".join(f"{s:.3g}" for s in table["uncertainty"]["singular_values"]))
+    print(f"written: {table['output']}/calibration.json, calibration_fit.png, calibration_path.png")
+    return 0
+
+
 def _cmd_describe(args) -> int:
     from .case import describe_parameters
 
@@ -364,7 +419,7 @@ def _cmd_describe(args) -> int:
 
 
 _COMMANDS = {"run": _cmd_run, "info": _cmd_info, "plot": _cmd_plot, "study": _cmd_study,
-             "advise": _cmd_advise, "describe": _cmd_describe}
+             "advise": _cmd_advise, "calibrate": _cmd_calibrate, "describe": _cmd_describe}
 
 
 def main(argv=None) -> int:

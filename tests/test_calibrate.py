@@ -1,0 +1,206 @@
+"""Calibration: the fit recovers the modulus that made synthetic data, resumes from its
+records, and refuses bad specs with the file and line.
+
+The model problem is the oscillating plate (cases/oscillating_plate_2d.nml) at two particles
+through the thickness and 0.75 s, about a second a run: its tip period goes as E^-1/2, so
+the data pin the modulus down and the Jacobian's standard deviation can be checked against
+the one worked out by hand.
+"""
+import importlib.util
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import pysph_fortran as pf
+from conftest import CASES, run_sphsim
+from pysph_fortran.calibrate import calibrate, key_lines, load_spec
+from pysph_fortran.metrics import measure
+
+CLI = [str(Path(sys.executable).parent / "pysph-fortran")]
+TRUE_MODULUS = 2.0e6
+START = 3.0e6
+PERIOD_UNCERTAINTY = 0.003
+
+
+def _plate_maker():
+    spec = importlib.util.spec_from_file_location("make_oscillating_plate", CASES / "make_oscillating_plate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+SPEC = """# the plate's modulus from its period
+[case]
+file = "plate.nml"
+
+[fit]
+max_evaluations = {limit}
+xtol = 1.0e-3
+
+[[parameters]]
+path = "material.youngs_modulus"
+start = {start!r}
+lower = 1.5e6
+upper = 4.0e6
+log = true
+
+[[experiments]]
+name = "tip period"
+metric = "tip_period"
+measured = {period!r}
+uncertainty = {sigma!r}
+set = {{ "run.output_interval" = 0.005 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def plate(tmp_path_factory):
+    """A coarse plate case (52 particles) and the period it rings with at TRUE_MODULUS."""
+    folder = tmp_path_factory.mktemp("plate")
+    spacing = _plate_maker().write(folder, across=2)
+    case = pf.Case.from_file(CASES / "oscillating_plate_2d.nml")
+    for group in case.particles:
+        group["spacing"] = spacing
+    case.run["t_end"] = 0.75          # two periods at the lower bound of the fit
+    case.run["output_interval"] = 0.005
+    case.reference = {}
+    case.write(folder / "plate.nml")
+    data = case.copy()
+    data.materials[0]["youngs_modulus"] = TRUE_MODULUS
+    for group in data.particles:
+        group["file"] = str(folder / group["file"])
+    data.write(folder / "data.nml")
+    run_sphsim(folder / "data.nml", "-o", folder / "data.h5", "--quiet", threads=1, check=True)
+    with pf.Results(folder / "data.h5") as results:
+        period = measure(results, "tip_period")
+    return folder, period
+
+
+def _spec(folder, period, limit=30, start=START):
+    path = folder / f"plate_{limit}.toml"
+    path.write_text(SPEC.format(limit=limit, start=start, period=period, sigma=PERIOD_UNCERTAINTY))
+    return path
+
+
+@pytest.fixture(scope="module")
+def fits(plate):
+    """Three calibrations into one folder: stopped after 3 evaluations (an interruption),
+    then to the end, then once more."""
+    folder, period = plate
+    out = folder / "calibration"
+    stopped = calibrate(_spec(folder, period, limit=3), out, workers=1, stream=None, figures=False)
+    log = io.StringIO()
+    full = calibrate(_spec(folder, period), out, workers=1, stream=log)
+    again = calibrate(_spec(folder, period), out, workers=1, stream=None)
+    return {"stopped": stopped, "full": full, "again": again, "log": log.getvalue(), "out": out,
+            "period": period}
+
+
+def test_fit_recovers_the_modulus_that_made_the_data(fits):
+    full = fits["full"]
+    fitted = full["best"]["parameters"]["material.youngs_modulus"]
+    assert abs(fitted / TRUE_MODULUS - 1.0) < 0.01, fitted
+    assert abs(full["experiments"][0]["fitted"] / fits["period"] - 1.0) < 1e-3
+    # the start was far off: the data's period is missed by more than 15 uncertainties there
+    assert abs(full["experiments"][0]["start"] - fits["period"]) > 15 * PERIOD_UNCERTAINTY
+    assert abs(full["experiments"][0]["residual"]) < 0.2
+    assert full["evaluations"][0]["parameters"]["material.youngs_modulus"] == START
+    assert not full["parameters"][0]["at_bound"]
+
+
+def test_jacobian_gives_the_standard_deviation_of_a_period_that_goes_as_one_over_root_modulus(fits):
+    # T ~ E^-1/2, so sigma_E / E = 2 sigma_T / T
+    full = fits["full"]
+    fitted = full["best"]["parameters"]["material.youngs_modulus"]
+    expected = 2.0 * PERIOD_UNCERTAINTY / fits["period"] * fitted
+    assert full["uncertainty"]["standard_deviation"]["material.youngs_modulus"] == pytest.approx(expected, rel=0.05)
+    # one parameter and one experiment: one singular value, the change of the residual over
+    # the range of log10 E (0.43 decades) -- E^-1/2 makes that 0.5 ln(10) T / sigma_T per decade
+    (singular,) = full["uncertainty"]["singular_values"]
+    span = 0.42596873227228116   # log10(4e6 / 1.5e6)
+    assert singular == pytest.approx(0.5 * 2.302585 * fits["period"] / PERIOD_UNCERTAINTY * span, rel=0.05)
+
+
+def test_calibration_json_and_figures_are_written(fits):
+    out = fits["out"]
+    table = json.loads((out / "calibration.json").read_text())
+    assert len(table["evaluations"]) == len(fits["full"]["evaluations"]) >= 4
+    costs = [e["cost"] for e in table["evaluations"]]
+    assert table["best"]["cost"] == min(costs) < costs[0]
+    assert {e["kind"] for e in table["evaluations"]} >= {"start", "jacobian"}
+    for image in ("calibration_fit.png", "calibration_path.png"):
+        assert (out / image).stat().st_size > 15_000
+
+
+def test_progress_line_shows_evaluations_best_cost_and_eta(fits):
+    lines = [line for line in fits["log"].splitlines() if line.startswith("calibrate:")]
+    assert len(lines) == len(fits["full"]["evaluations"])
+    assert "evaluation 2/30" in lines[1] and "best cost" in lines[1] and "ETA" in lines[-1]
+
+
+def test_stopped_calibration_resumes_from_its_records_and_a_repeat_runs_nothing(fits):
+    stopped, full, again = fits["stopped"], fits["full"], fits["again"]
+    assert "limit of 3 evaluations" in stopped["message"]
+    # every run of the stopped calibration lies on the full one's path and is not run again
+    assert stopped["runs"]["new"] >= 3
+    assert full["runs"]["kept"] == stopped["runs"]["new"]
+    assert again["runs"] == {"new": 0, "kept": len({key for e in again["evaluations"] for key in e["runs"]})}
+    assert again["best"] == full["best"]
+    # one folder per distinct case text, each with its record
+    runs = sorted((fits["out"] / "runs").iterdir())
+    assert len(runs) == stopped["runs"]["new"] + full["runs"]["new"]
+    assert all((run / "record.json").exists() for run in runs)
+
+
+BAD_SPECS = {
+    "unknown parameter": ('path = "material.youngs_modulus"', 'path = "material.youngs_modulos"', 'path = '),
+    "start outside the bounds": ("start = 3000000.0", "start = 5.0e6", "start = "),
+    "missing metric": ('metric = "tip_period"\n', "", "[[experiments]]"),
+    "unknown metric": ('metric = "tip_period"', 'metric = "tip_periodd"', "metric = "),
+    "unknown parameter set by an experiment": ('"run.output_interval"', '"run.output_intervall"', "set = "),
+}
+
+
+@pytest.mark.parametrize("problem", list(BAD_SPECS))
+def test_bad_spec_exits_2_naming_file_and_line(plate, tmp_path, problem):
+    folder, period = plate
+    good = _spec(folder, period).read_text()
+    old, new, marker = BAD_SPECS[problem]
+    assert old in good
+    text = good.replace(old, new)
+    line = next(k for k, entry in enumerate(text.splitlines(), start=1) if entry.startswith(marker))
+    bad = folder / f"bad_{problem.replace(' ', '_')}.toml"
+    bad.write_text(text)
+    result = subprocess.run([*CLI, "calibrate", bad, "-o", tmp_path / "out"], capture_output=True, text=True)
+    assert result.returncode == 2, result.stderr
+    assert f"{bad}:{line}:" in result.stderr, result.stderr
+    assert not (tmp_path / "out" / "runs").exists()
+
+
+def test_key_lines_finds_keys_of_arrays_of_tables_and_inline_tables():
+    text = '[case]\nfile = "a.nml"  # c\n\n[[experiments]]\nname = "x"\n[[experiments]]\nset = { "run.t_end" = 1 }\n' \
+           '[experiments.options]\nwindow = [0, 1]\n'
+    lines = key_lines(text)
+    assert lines[("case", "file")] == 2
+    assert lines[("experiments", 1)] == 6
+    assert lines[("experiments", 1, "set", "run.t_end")] == 7
+    assert lines[("experiments", 1, "options", "window")] == 9
+
+
+def test_shipped_example_spec_is_valid():
+    spec = load_spec(CASES / "calibrate_plate.toml")
+    assert [p.path for p in spec.parameters] == ["material.youngs_modulus"]
+    assert spec.experiments[0].metric == "tip_period"
+
+
+def test_calibrate_help_explains_every_option():
+    result = subprocess.run([*CLI, "calibrate", "--help"], capture_output=True, text=True)
+    assert result.returncode == 0
+    for option in ("--output", "--workers", "--max-evaluations", "--time-limit", "--check", "--quiet"):
+        assert option in result.stdout
+    check = subprocess.run([*CLI, "calibrate", CASES / "calibrate_plate.toml", "--check"], capture_output=True, text=True)
+    assert check.returncode == 0 and "valid" in check.stdout, check.stderr
