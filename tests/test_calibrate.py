@@ -204,3 +204,62 @@ def test_calibrate_help_explains_every_option():
         assert option in result.stdout
     check = subprocess.run([*CLI, "calibrate", CASES / "calibrate_plate.toml", "--check"], capture_output=True, text=True)
     assert check.returncode == 0 and "valid" in check.stdout, check.stderr
+
+
+BUILDER = '''
+def case_text(speed=0.2, name="built"):
+    walls = "".join(f"&particles\\n  shape = 'rectangle'\\n  x_min = 0.0, {k}.0\\n  x_max = 1.0, {k}.5\\n"
+                    f"  spacing = 0.1\\n  wall = .true.\\n  friction = 0.15\\n/\\n" for k in range(2))
+    return (f"&run\\n  name = '{name}'\\n  dimension = 2\\n  t_end = {1.0 / speed!r}\\n/\\n&sph\\n/\\n"
+            "&material\\n  id = 1\\n  model = 'elastic'\\n  youngs_modulus = 1.0e6\\n/\\n"
+            "&particles\\n  shape = 'rectangle'\\n  x_min = 0.0, 0.0\\n  x_max = 1.0, 1.0\\n  spacing = 0.1\\n/\\n"
+            + walls)
+
+
+def fill(path, scale=1.0):
+    return {"delta": scale, "other": 0.0}
+'''
+
+BUILT_SPEC = '''[case]
+builder = "maker.py"
+arguments = { name = "fitted" }
+
+[[parameters]]
+path = "particles[*].friction"
+start = 0.2
+lower = 0.0
+upper = 0.5
+
+[[parameters]]
+path = "material.youngs_modulus"
+start = 2.0e6
+lower = 1.0e6
+upper = 4.0e6
+log = true
+
+[[experiments]]
+name = "slow"
+metric = "maker.py:fill"
+key = "delta"
+measured = 0.8
+uncertainty = 0.01
+[experiments.set]
+build.speed = 0.25
+'''
+
+
+def test_builder_spec_addresses_builder_arguments_and_every_wall_with_friction(tmp_path):
+    (tmp_path / "maker.py").write_text(BUILDER)
+    (tmp_path / "built.toml").write_text(BUILT_SPEC)
+    spec = load_spec(tmp_path / "built.toml")
+    case = spec.case_for(spec.experiments[0], [0.35, 3.0e6])
+    assert case.name == "fitted" and case.run["t_end"] == pytest.approx(4.0)   # speed 0.25 from the experiment
+    assert [g.get("friction") for g in case.particles] == [None, 0.35, 0.35]     # the walls only
+    assert case.materials[0]["youngs_modulus"] == 3.0e6
+    assert spec.experiments[0].key == "delta"
+    # a builder argument the function does not take is refused at its line
+    bad = BUILT_SPEC.replace("build.speed", "build.sped")
+    line = bad.splitlines().index("build.sped = 0.25") + 1
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(pf.CaseError, match=rf"bad\.toml:{line}: unknown parameter 'build\.sped'"):
+        load_spec(tmp_path / "bad.toml")
