@@ -61,7 +61,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["SpecError", "CalibrationError", "Spec", "Parameter", "Experiment", "load_spec", "calibrate",
+__all__ = ["SpecError", "CalibrationError", "Spec", "Parameter", "Experiment", "load_spec", "calibrate", "predict",
            "plot_fit", "plot_path", "METHODS"]
 
 METHODS = ("least_squares", "nelder_mead")
@@ -757,40 +757,55 @@ def _fit_nelder_mead(fit: _Fit, u0: np.ndarray) -> str:
     return f"nelder_mead: {result.message}"
 
 
+#: a singular value below this fraction of the largest marks a valley (condition number > 1000)
+VALLEY = 1.0e-3
+
+
 def _uncertainty(spec: Spec, jacobian_unit: np.ndarray, best: dict) -> dict:
-    """Singular values of the Jacobian of the weighted residuals (per unit range of each
-    parameter in its scale), and the covariance in the fitting scale, ``(J^T J)^-1``."""
-    spans = np.array([p.span for p in spec.parameters])
-    jac = jacobian_unit / spans                     # per unit of value (or per decade)
-    _, singular, directions = np.linalg.svd(jacobian_unit, full_matrices=False)
-    covariance = np.linalg.pinv(jac.T @ jac)
-    sigma = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        correlation = covariance / np.outer(sigma, sigma)
-    m, n = len(spec.experiments), len(spec.parameters)
+    """Singular values and vectors of the Jacobian of the weighted residuals per unit range of
+    each parameter (in its scale), the valleys (directions of singular values below ``VALLEY``
+    times the largest, zero ones included when there are fewer experiments than parameters), and
+    the covariance ``(J^T J)^-1`` in the fitting scale, from the singular values: ``None`` when
+    there is a valley, since the data then bound no such covariance."""
+    params = spec.parameters
+    n = len(params)
+    spans = np.array([p.span for p in params])
+    _, singular, vt = np.linalg.svd(jacobian_unit, full_matrices=True)
+    singular = np.concatenate([singular, np.zeros(n - singular.size)])   # m < n: the rest are zero
+    largest = float(singular.max()) if singular.size else 0.0
+    valleys = [{"singular_value": float(s), "direction": dict(zip([p.path for p in params], v.tolist()))}
+               for s, v in zip(singular, vt) if not s > VALLEY * largest]
+    m = len(spec.experiments)
     chi2 = 2.0 * best["cost"]
-    standard = {}
-    for p, s in zip(spec.parameters, sigma):
-        value = best["parameters"][p.path]
-        standard[p.path] = float(value * math.log(10.0) * s) if p.log else float(s)
-    largest = float(singular[0]) if singular.size else 0.0
-    return {
-        "scale": ["log10" if p.log else "linear" for p in spec.parameters],
-        "jacobian": jac.tolist(),
+    out = {
+        "scale": ["log10" if p.log else "linear" for p in params],
+        "jacobian": (jacobian_unit / spans).tolist(),      # per unit of value (per decade if log)
         "singular_values": singular.tolist(),
-        "singular_vectors": directions.tolist(),
-        "condition_number": float(largest / singular[-1]) if singular.size and singular[-1] > 0.0 else math.inf,
-        "covariance": covariance.tolist(),
-        "correlation": np.nan_to_num(correlation).tolist(),
-        "standard_deviation": standard,
+        "singular_vectors": vt.tolist(),
+        "condition_number": float(largest / singular.min()) if singular.min() > 0.0 else None,
+        "valleys": valleys,
+        "covariance": None, "correlation": None,
+        "standard_deviation": {p.path: None for p in params},
         "chi_square": chi2,
         "reduced_chi_square": chi2 / (m - n) if m > n else None,
         "note": ("singular values of the Jacobian of the weighted residuals per unit range of each "
-                 "parameter (in its scale); one far below the others is a valley along its singular "
-                 "vector that the data do not pin down. Covariance (J^T J)^-1 in the fitting scale "
-                 "(log10 for log parameters), from the stated uncertainties; standard deviations "
-                 "in the parameters' units."),
+                 "parameter (in its scale); a valley is a singular vector whose singular value is "
+                 f"below {VALLEY:g} of the largest: the data do not pin that combination down. "
+                 "Covariance (J^T J)^-1 in the fitting scale (log10 for log parameters), from the "
+                 "stated uncertainties, none when there is a valley; standard deviations in the "
+                 "parameters' units."),
     }
+    if valleys:
+        return out
+    covariance_unit = vt.T @ np.diag(1.0 / singular ** 2) @ vt
+    covariance = covariance_unit * np.outer(spans, spans)
+    sigma = np.sqrt(np.diag(covariance))
+    out["covariance"] = covariance.tolist()
+    out["correlation"] = (covariance / np.outer(sigma, sigma)).tolist()
+    for p, s in zip(params, sigma):
+        value = best["parameters"][p.path]
+        out["standard_deviation"][p.path] = float(value * math.log(10.0) * s) if p.log else float(s)
+    return out
 
 
 def calibrate(spec_path, out_dir=None, workers: int | None = None, max_evaluations: int | None = None,
@@ -839,6 +854,31 @@ def calibrate(spec_path, out_dir=None, workers: int | None = None, max_evaluatio
         plot_fit(table, out_dir / "calibration_fit.png")
         plot_path(table, out_dir / "calibration_path.png")
     return table
+
+
+def predict(spec_path, values: dict, experiments, out_dir, workers: int | None = None,
+            time_limit: float | None = None, stream=None) -> dict:
+    """The model's metric for other experiments (e.g. speeds outside the fitted ones) at the
+    parameter ``values`` (path -> value, e.g. ``table["best"]["parameters"]``), run through
+    the same records as the calibration in ``out_dir``.  ``experiments`` are
+    :class:`Experiment` objects (their measured value and uncertainty only give the residual).
+    Returns ``{name: value or None}`` and, under ``"failed"``, what went wrong."""
+    import dataclasses
+    import os
+
+    spec = load_spec(spec_path)
+    spec = dataclasses.replace(spec, experiments=list(experiments))
+    missing = [p.path for p in spec.parameters if p.path not in values]
+    if missing:
+        raise ValueError(f"no value for {', '.join(missing)}")
+    fit = _Fit(spec, Path(out_dir).resolve(), workers or spec.workers or max(1, os.cpu_count() or 1), 0,
+               time_limit or spec.time_limit, stream)
+    try:
+        u = np.array([p.to_unit(values[p.path]) for p in spec.parameters])
+        evaluation = fit.evaluate([u], "prediction", charge=False)[0]
+    finally:
+        fit.close()
+    return {**evaluation["model"], "failed": evaluation["failed"]}
 
 
 # ---------------------------------------------------------------------------------------------

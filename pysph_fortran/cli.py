@@ -404,9 +404,12 @@ def _cmd_calibrate(args) -> int:
     print(f"{table['message']}; {len(table['evaluations'])} evaluations, {table['runs']['new']} runs "
           f"({table['runs']['kept']} kept from earlier)")
     print(f"best: {best} (cost {table['best']['cost']:.4g}); standard deviations: "
-          + ", ".join(f"{k} {v:.3g}" for k, v in spread.items()))
+          + ", ".join(f"{k} {'unbounded' if v is None else format(v, '.3g')}" for k, v in spread.items()))
     print("singular values of the weighted Jacobian: "
           + ", ".join(f"{s:.3g}" for s in table["uncertainty"]["singular_values"]))
+    for valley in table["uncertainty"]["valleys"]:
+        print("valley: the data do not pin down the direction "
+              + ", ".join(f"{v:+.2f} {k}" for k, v in valley["direction"].items()))
     print(f"written: {table['output']}/calibration.json, calibration_fit.png, calibration_path.png")
     return 0
 

@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import pysph_fortran as pf
@@ -263,3 +264,28 @@ def test_builder_spec_addresses_builder_arguments_and_every_wall_with_friction(t
     (tmp_path / "bad.toml").write_text(bad)
     with pytest.raises(pf.CaseError, match=rf"bad\.toml:{line}: unknown parameter 'build\.sped'"):
         load_spec(tmp_path / "bad.toml")
+
+
+def test_two_parameters_seen_only_through_their_ratio_leave_a_valley_and_no_covariance():
+    from pysph_fortran.calibrate import Experiment, Parameter, Spec, _uncertainty
+
+    params = [Parameter("material.youngs_modulus", 2e6, 1e6, 4e6, log=True),
+              Parameter("material.reference_density", 1e3, 5e2, 2e3, log=True)]
+    spec = Spec(path=Path("x.toml"), parameters=params,
+                experiments=[Experiment(f"e{k}", "tip_period", 0.25, 0.003) for k in range(2)])
+    best = {"cost": 0.0, "parameters": {"material.youngs_modulus": 2e6, "material.reference_density": 1e3}}
+    # a period depends on E / rho: equal and opposite slopes per decade, both experiments alike
+    span = np.log10(4.0) / 1.0
+    ratio_only = np.array([[-30.0, 30.0], [-10.0, 10.0]]) * span
+    found = _uncertainty(spec, ratio_only, best)
+    assert found["singular_values"][1] == pytest.approx(0.0, abs=1e-9)
+    (valley,) = found["valleys"]
+    direction = valley["direction"]
+    assert abs(abs(direction["material.youngs_modulus"]) - 2 ** -0.5) < 1e-9
+    assert direction["material.youngs_modulus"] == pytest.approx(direction["material.reference_density"])
+    assert found["covariance"] is None and found["standard_deviation"]["material.youngs_modulus"] is None
+    # the same two parameters with independent data: no valley, a covariance
+    independent = np.array([[-30.0, 0.0], [0.0, 10.0]]) * span
+    found = _uncertainty(spec, independent, best)
+    assert not found["valleys"] and found["condition_number"] == pytest.approx(3.0)
+    assert found["standard_deviation"]["material.youngs_modulus"] == pytest.approx(2e6 * np.log(10) / 30.0, rel=1e-9)
