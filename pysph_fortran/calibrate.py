@@ -677,7 +677,7 @@ class _Fit:
             self.memo[u] = evaluation
             self.evaluations.append(evaluation)
         if fresh:
-            self.progress()
+            self.progress(None if charge else kind)
         return [self.memo[tuple(u)] for u in points]
 
     def residual(self, u, kind: str = "step") -> np.ndarray:
@@ -690,7 +690,7 @@ class _Fit:
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         steps = np.array([self.spec.diff_step if x + self.spec.diff_step <= 1.0 else -self.spec.diff_step for x in u])
         points = [u] + [u + steps[i] * np.eye(len(u))[i] for i in range(len(u))]
-        evaluations = self.evaluate(points, "jacobian", charge=charge)
+        evaluations = self.evaluate(points, "jacobian" if charge else "final jacobian", charge=charge)
         rows = [np.array(list(e["residuals"].values())) for e in evaluations]
         for e in evaluations:
             if e["failed"]:
@@ -701,20 +701,27 @@ class _Fit:
     def best(self) -> dict:
         return min(self.evaluations, key=lambda e: e["cost"])
 
-    def progress(self) -> None:
+    def progress(self, extra: str | None = None) -> None:
+        """One line: the evaluation count, the runs, the best cost so far and the ETA; ``extra``
+        names points outside the evaluation limit (the final Jacobian, predictions)."""
         if self.stream is None:
             return
         best = self.best()
         shown = ", ".join(f"{p.path.rsplit('.', 1)[-1]} {best['parameters'][p.path]:.5g}" for p in self.spec.parameters)
-        left = self.max_evaluations - len(self.evaluations)
+        elapsed = _duration(time.perf_counter() - self.started)
+        if extra is not None:
+            print(f"calibrate: {extra} points done, runs {self.runs_done} new {self.runs_reused} kept, best cost "
+                  f"{best['cost']:.4g} ({shown}), {elapsed} so far", file=self.stream, flush=True)
+            return
+        left = max(0, self.max_evaluations - len(self.evaluations))
         if self.run_seconds:
             per = sum(s for s, _ in self.run_seconds) / sum(n for _, n in self.run_seconds)
             eta = f"ETA <= {_duration(per * left)} ({left} evaluations left of the limit)"
         else:
             eta = "ETA: no runs timed yet"
         print(f"calibrate: evaluation {len(self.evaluations)}/{self.max_evaluations}, runs {self.runs_done} new "
-              f"{self.runs_reused} kept, best cost {best['cost']:.4g} ({shown}), "
-              f"{_duration(time.perf_counter() - self.started)} so far, {eta}", file=self.stream, flush=True)
+              f"{self.runs_reused} kept, best cost {best['cost']:.4g} ({shown}), {elapsed} so far, {eta}",
+              file=self.stream, flush=True)
 
 
 def _duration(seconds: float) -> str:
@@ -751,7 +758,9 @@ def _fit_nelder_mead(fit: _Fit, u0: np.ndarray) -> str:
         result = minimize(lambda u: fit.evaluate([u], "step")[0]["cost"], u0, method="Nelder-Mead",
                           bounds=[(0.0, 1.0)] * n,
                           options={"initial_simplex": np.array(simplex), "xatol": fit.spec.xtol,
-                                   "fatol": fit.spec.ftol, "maxfev": fit.max_evaluations})
+                                   "fatol": fit.spec.ftol,
+                                   # SciPy counts repeated points too; the limit is the module's
+                                   "maxfev": 100 * fit.max_evaluations})
     except _Budget:
         return f"stopped at the limit of {fit.max_evaluations} evaluations"
     return f"nelder_mead: {result.message}"
@@ -928,7 +937,7 @@ def plot_path(table: dict, image) -> None:
     axes = figure.subplots(len(params) + 1, 1, sharex=True, squeeze=False)[:, 0]
     index = np.array([e["index"] for e in evaluations])
     cost = np.array([e["cost"] for e in evaluations])
-    jac = np.array([e["kind"] == "jacobian" for e in evaluations])
+    jac = np.array([e["kind"] in ("jacobian", "final jacobian") for e in evaluations])
     floor = max(cost[cost > 0].min() * 0.5, 1e-12) if np.any(cost > 0) else 1e-12
     axes[0].semilogy(index[~jac], np.maximum(cost[~jac], floor), "o", color="tab:blue", label="trial points")
     axes[0].semilogy(index[jac], np.maximum(cost[jac], floor), ".", color="tab:grey", label="Jacobian points")

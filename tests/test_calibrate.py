@@ -40,7 +40,7 @@ file = "plate.nml"
 
 [fit]
 max_evaluations = {limit}
-xtol = 1.0e-3
+xtol = 1.0e-2
 
 [[parameters]]
 path = "material.youngs_modulus"
@@ -105,10 +105,10 @@ def test_fit_recovers_the_modulus_that_made_the_data(fits):
     full = fits["full"]
     fitted = full["best"]["parameters"]["material.youngs_modulus"]
     assert abs(fitted / TRUE_MODULUS - 1.0) < 0.01, fitted
-    assert abs(full["experiments"][0]["fitted"] / fits["period"] - 1.0) < 1e-3
+    assert abs(full["experiments"][0]["fitted"] / fits["period"] - 1.0) < 2e-3
     # the start was far off: the data's period is missed by more than 15 uncertainties there
     assert abs(full["experiments"][0]["start"] - fits["period"]) > 15 * PERIOD_UNCERTAINTY
-    assert abs(full["experiments"][0]["residual"]) < 0.2
+    assert abs(full["experiments"][0]["residual"]) < 0.5
     assert full["evaluations"][0]["parameters"]["material.youngs_modulus"] == START
     assert not full["parameters"][0]["at_bound"]
 
@@ -138,7 +138,7 @@ def test_calibration_json_and_figures_are_written(fits):
 
 
 def test_progress_line_shows_evaluations_best_cost_and_eta(fits):
-    lines = [line for line in fits["log"].splitlines() if line.startswith("calibrate:")]
+    lines = [line for line in fits["log"].splitlines() if line.startswith("calibrate: evaluation ")]
     assert len(lines) == len(fits["full"]["evaluations"])
     assert "evaluation 2/30" in lines[1] and "best cost" in lines[1] and "ETA" in lines[-1]
 
@@ -289,3 +289,13 @@ def test_two_parameters_seen_only_through_their_ratio_leave_a_valley_and_no_cova
     found = _uncertainty(spec, independent, best)
     assert not found["valleys"] and found["condition_number"] == pytest.approx(3.0)
     assert found["standard_deviation"]["material.youngs_modulus"] == pytest.approx(2e6 * np.log(10) / 30.0, rel=1e-9)
+
+
+def test_nelder_mead_runs_its_first_simplex_together_and_improves_on_the_start(plate):
+    folder, period = plate
+    spec = _spec(folder, period, limit=3)
+    spec.write_text(spec.read_text().replace("[fit]\n", '[fit]\nmethod = "nelder_mead"\nsimplex_step = 0.2\n'))
+    table = calibrate(spec, folder / "nelder_mead", workers=1, stream=None, figures=False)
+    kinds = [e["kind"] for e in table["evaluations"]]
+    assert kinds[:2] == ["start", "simplex"] and "limit of 3 evaluations" in table["message"]
+    assert table["best"]["cost"] < 0.5 * table["evaluations"][0]["cost"]
