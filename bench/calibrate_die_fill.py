@@ -2,7 +2,8 @@
 asked for the speeds it was not fitted to (../shared/VALIDATION.md sect. 8).
 
     python bench/calibrate_die_fill.py [--spacing 0.5e-3] [--workers 2] [--method nelder_mead]
-                                       [--max-evaluations 60] [--out bench/results] [--quick]
+                                       [--max-evaluations 60] [--out bench/results]
+                                       [--runs /tmp/pysph_calibrate_die_fill] [--quick]
 
 Fits the Drucker-Prager cohesion d (`material.dp_k`, Pa, log scale), the friction coefficient
 (`material.dp_alpha`; k / 3 in the reading p of cases/make_die_fill.py, f = sqrt(J2) + alpha I1
@@ -21,16 +22,20 @@ method is the bounded Nelder-Mead of the calibration module.
 
 Each run is one sphsim process on one thread, minutes at 0.5 mm (bench/die_fill.py); a full fit
 is tens of evaluations of three runs each, so hours on two cores.  The runs are kept under
-OUT/calibrate_die_fill/runs/ by the hash of their case text, so a stopped fit resumes.
+RUNS/runs/ by the hash of their case text (RUNS outside the source tree by default), so a
+stopped fit resumes where it was when called again with the same options.
 `--quick` checks the machinery only: 1.25 mm spacing, a short settling, four evaluations
 (the first simplex) -- its numbers mean nothing.
 
-Writes OUT/calibrate_die_fill/spec.toml, calibration.json and its figures, and
-OUT/calibrate_die_fill.json and OUT/calibrate_die_fill.png (fill ratio against speed: the law,
-the start, the fit and the predictions).
+Writes RUNS/spec.toml and RUNS/calibration.json (every evaluation), and into OUT
+calibrate_die_fill.json (the fit, its singular values and the predictions),
+calibrate_die_fill.png (fill ratio against speed: the law, the start, the fit and the
+predictions) and calibrate_die_fill_{fit,path}.png (the calibration's own figures); with
+--quick the names end in _quick.
 """
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -135,6 +140,8 @@ def main():
                         help="fit method (default nelder_mead: the fill ratio steps with the parameters)")
     parser.add_argument("--max-evaluations", type=int, default=60, help="parameter points at most (default 60)")
     parser.add_argument("--out", type=Path, default=HERE / "results", help="output folder (default bench/results)")
+    parser.add_argument("--runs", type=Path, default=None,
+                        help="folder of the runs and the spec (default /tmp/pysph_calibrate_die_fill, _quick with --quick)")
     parser.add_argument("--quick", action="store_true",
                         help="check the machinery: 1.25 mm, settle 0.05 s, 4 evaluations; the numbers mean nothing")
     args = parser.parse_args()
@@ -143,8 +150,9 @@ def main():
     if args.quick:
         args.spacing, args.settle, args.max_evaluations = 1.25e-3, 0.05, 4
     name = "calibrate_die_fill_quick" if args.quick else "calibrate_die_fill"
-    folder = args.out / name
+    folder = args.runs or Path("/tmp") / f"pysph_{name}"
     folder.mkdir(parents=True, exist_ok=True)
+    args.out.mkdir(parents=True, exist_ok=True)
     spec = folder / "spec.toml"
     spec.write_text(spec_text(args.spacing, args.settle, args.method, args.max_evaluations, args.workers))
     table = calibrate(spec, folder, workers=args.workers)
@@ -158,7 +166,7 @@ def main():
     rows += [{"speed": s, "reference": reference_fill(s), "predicted": predicted[f"{s * 1e3:.0f} mm/s"]}
              for s in PREDICT_SPEEDS]
     rows.sort(key=lambda r: r["speed"])
-    summary = {"quick": args.quick, "spacing": args.spacing, "settle": args.settle, "method": args.method,
+    summary = {"quick": args.quick, "runs_folder": str(folder), "spacing": args.spacing, "settle": args.settle, "method": args.method,
                "message": table["message"], "best": best, "cost": table["best"]["cost"],
                "singular_values": table["uncertainty"]["singular_values"],
                "standard_deviation": table["uncertainty"]["standard_deviation"],
@@ -166,6 +174,8 @@ def main():
                "prediction_failures": predicted["failed"]}
     (args.out / f"{name}.json").write_text(json.dumps(summary, indent=1) + "\n")
     plot(summary, args.out / f"{name}.png")
+    for figure in ("fit", "path"):
+        shutil.copyfile(folder / f"calibration_{figure}.png", args.out / f"{name}_{figure}.png")
     for r in rows:
         model = r.get("fitted", r.get("predicted"))
         kind = "fitted" if "fitted" in r else "predicted"

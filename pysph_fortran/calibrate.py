@@ -699,20 +699,23 @@ class _Fit:
 
     # -- reporting -------------------------------------------------------------------------
     def best(self) -> dict:
-        return min(self.evaluations, key=lambda e: e["cost"])
+        """The evaluation of least cost among the points the search visited (the final
+        Jacobian's extra points are not searched from)."""
+        searched = [e for e in self.evaluations if e["kind"] != "final jacobian"] or self.evaluations
+        return min(searched, key=lambda e: e["cost"])
 
     def progress(self, extra: str | None = None) -> None:
         """One line: the evaluation count, the runs, the best cost so far and the ETA; ``extra``
         names points outside the evaluation limit (the final Jacobian, predictions)."""
         if self.stream is None:
             return
-        best = self.best()
-        shown = ", ".join(f"{p.path.rsplit('.', 1)[-1]} {best['parameters'][p.path]:.5g}" for p in self.spec.parameters)
         elapsed = _duration(time.perf_counter() - self.started)
         if extra is not None:
-            print(f"calibrate: {extra} points done, runs {self.runs_done} new {self.runs_reused} kept, best cost "
-                  f"{best['cost']:.4g} ({shown}), {elapsed} so far", file=self.stream, flush=True)
+            print(f"calibrate: {extra} points done, runs {self.runs_done} new {self.runs_reused} kept, "
+                  f"{elapsed} so far", file=self.stream, flush=True)
             return
+        best = self.best()
+        shown = ", ".join(f"{p.path.rsplit('.', 1)[-1]} {best['parameters'][p.path]:.5g}" for p in self.spec.parameters)
         left = max(0, self.max_evaluations - len(self.evaluations))
         if self.run_seconds:
             per = sum(s for s, _ in self.run_seconds) / sum(n for _, n in self.run_seconds)
