@@ -39,6 +39,7 @@ experiment's residual, the Jacobian, its singular values and the covariance;
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import importlib.util
 import inspect
@@ -445,8 +446,9 @@ def load_spec(path) -> Spec:
             raise where.error(key, f"unknown parameter {exc}") from None
         group, item = _PATH.match(name).group("group"), _PATH.match(name).group("key").lower()
         if solver is not None and group in solver and item not in solver[group]:
-            raise where.error(key, f"unknown parameter '{name}': the solver has no {item} in &{group} "
-                              "(pysph-fortran describe lists them)")
+            close = difflib.get_close_matches(item, sorted(solver[group]), n=1)
+            hint = f"; did you mean {close[0]}?" if close else " (pysph-fortran describe lists them)"
+            raise where.error(key, f"unknown parameter '{name}': the solver has no {item} in &{group}{hint}")
 
     for k, entry in enumerate(params):
         at = ("parameters", k)

@@ -157,12 +157,15 @@ def test_stopped_calibration_resumes_from_its_records_and_a_repeat_runs_nothing(
     assert all((run / "record.json").exists() for run in runs)
 
 
+#: problem -> (text of the good spec, its replacement, start of the line named, words of the message)
 BAD_SPECS = {
-    "unknown parameter": ('path = "material.youngs_modulus"', 'path = "material.youngs_modulos"', 'path = '),
-    "start outside the bounds": ("start = 3000000.0", "start = 5.0e6", "start = "),
-    "missing metric": ('metric = "tip_period"\n', "", "[[experiments]]"),
-    "unknown metric": ('metric = "tip_period"', 'metric = "tip_periodd"', "metric = "),
-    "unknown parameter set by an experiment": ('"run.output_interval"', '"run.output_intervall"', "set = "),
+    "unknown parameter": ('path = "material.youngs_modulus"', 'path = "material.youngs_modulos"', 'path = ',
+                          "did you mean youngs_modulus?"),
+    "start outside the bounds": ("start = 3000000.0", "start = 5.0e6", "start = ", "outside the bounds"),
+    "missing metric": ('metric = "tip_period"\n', "", "[[experiments]]", "has no metric"),
+    "unknown metric": ('metric = "tip_period"', 'metric = "tip_periodd"', "metric = ", "unknown metric"),
+    "unknown parameter set by an experiment": ('"run.output_interval"', '"run.output_intervall"', "set = ",
+                                               "no output_intervall in &run"),
 }
 
 
@@ -170,7 +173,7 @@ BAD_SPECS = {
 def test_bad_spec_exits_2_naming_file_and_line(plate, tmp_path, problem):
     folder, period = plate
     good = _spec(folder, period).read_text()
-    old, new, marker = BAD_SPECS[problem]
+    old, new, marker, words = BAD_SPECS[problem]
     assert old in good
     text = good.replace(old, new)
     line = next(k for k, entry in enumerate(text.splitlines(), start=1) if entry.startswith(marker))
@@ -178,7 +181,7 @@ def test_bad_spec_exits_2_naming_file_and_line(plate, tmp_path, problem):
     bad.write_text(text)
     result = subprocess.run([*CLI, "calibrate", bad, "-o", tmp_path / "out"], capture_output=True, text=True)
     assert result.returncode == 2, result.stderr
-    assert f"{bad}:{line}:" in result.stderr, result.stderr
+    assert f"{bad}:{line}:" in result.stderr and words in result.stderr, result.stderr
     assert not (tmp_path / "out" / "runs").exists()
 
 
