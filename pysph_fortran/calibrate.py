@@ -543,8 +543,17 @@ def load_spec(path) -> Spec:
 # ---------------------------------------------------------------------------------------------
 # Running and measuring
 
-def _case_hash(text: str) -> str:
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+def _case_hash(text: str, case: Case) -> str:
+    """The run's key: the SHA-256 of the case text and of the particle files it reads (a file
+    written anew with other particles is another run)."""
+    digest = hashlib.sha256(text.encode())
+    for group in case.particles:
+        if group.get("shape") == "file" and group.get("file"):
+            try:
+                digest.update(Path(group["file"]).read_bytes())
+            except OSError:
+                pass   # sphsim reports the missing file in the run's record
+    return digest.hexdigest()[:20]
 
 
 def _metric_tag(experiment: Experiment) -> str:
@@ -644,7 +653,7 @@ class _Fit:
             for experiment in self.spec.experiments:
                 case = self.spec.case_for(experiment, values)
                 text = case.to_string()
-                key = _case_hash(text)
+                key = _case_hash(text, case)
                 jobs.setdefault(key, _Job(text, case, []))
                 if experiment not in jobs[key].experiments:
                     jobs[key].experiments.append(experiment)

@@ -302,3 +302,16 @@ def test_nelder_mead_runs_its_first_simplex_together_and_improves_on_the_start(p
     kinds = [e["kind"] for e in table["evaluations"]]
     assert kinds[:2] == ["start", "simplex"] and "limit of 3 evaluations" in table["message"]
     assert table["best"]["cost"] < 0.5 * table["evaluations"][0]["cost"]
+
+
+def test_run_key_changes_with_the_particle_file_a_case_reads(tmp_path):
+    from pysph_fortran.calibrate import _case_hash
+
+    particles = tmp_path / "plate.xy"
+    particles.write_text("0.0 0.0\n")
+    case = pf.Case(run={"name": "p", "dimension": 2}, particles=[{"shape": "file", "file": str(particles)}])
+    text = case.to_string()
+    first = _case_hash(text, case)
+    assert _case_hash(text, case) == first
+    particles.write_text("0.0 0.1\n")
+    assert _case_hash(text, case) != first
