@@ -29,12 +29,14 @@ its result still gets the Jacobian at the end, with the caveat that it is then o
 as the metric's smoothness over one step.
 
 Runs go through ``sphsim`` (one OpenMP thread each, ``workers`` at a time).  Each run lives in
-``OUT/runs/<hash>/`` named by the SHA-256 of its case text, with a ``record.json`` holding
-that text and the metrics read from it; a later call finds the record and does not run the
-case again, so a calibration that was stopped resumes where it was, and a repeated one
-reruns nothing.  ``OUT/calibration.json`` holds every evaluation, the best parameters, each
-experiment's residual, the Jacobian, its singular values and the covariance;
+``OUT/runs/<hash>/`` named by the SHA-256 of its case text (and of the particle files it
+reads), with a ``record.json`` holding that text and the metrics read from it; a later call
+finds the record and does not run the case again, so a calibration that was stopped resumes
+where it was, and a repeated one reruns nothing.  ``OUT/calibration.json`` holds every
+evaluation, the best parameters, each experiment's residual, the Jacobian, its singular
+values, the valleys (directions the data leave free) and the covariance;
 ``OUT/calibration_fit.png`` and ``OUT/calibration_path.png`` are the figures.
+:func:`predict` runs the fitted parameters at other experiments through the same records.
 """
 
 from __future__ import annotations
