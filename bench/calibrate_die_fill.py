@@ -1,5 +1,5 @@
 """Calibration bench: the powder of the simple die fitted to Wu & Cocks's fill ratios, then
-asked for the speeds it was not fitted to (../shared/VALIDATION.md sect. 8).
+asked for the speeds it was not fitted to (Wu & Cocks 2004; docs/validation.md, die fill).
 
     python bench/calibrate_die_fill.py [--spacing 0.5e-3] [--workers 2] [--method nelder_mead]
                                        [--max-evaluations 60] [--out bench/results]
