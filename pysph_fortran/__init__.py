@@ -13,7 +13,13 @@ simulation is created or a case is checked, so :class:`Case`,
 :class:`Results` and the plotting helpers work without it.
 """
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version as _version
+
+try:
+    # set once, in meson.build; meson-python gives it to the installed package
+    __version__ = _version("pysph-fortran")
+except PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "unknown"
 
 from .errors import CaseError, PysphError, ResultsIOError, SimulationError
 from .case import Case, describe_parameters

@@ -163,21 +163,19 @@ def _display(folder: Path) -> str:
     return "bench/results" if folder.parts[-2:] == ("bench", "results") else str(folder)
 
 
-_CALIBRATION = None
-
-
-def calibration() -> dict:
-    """The constants in use: from bench/results beside the package (a source checkout) or in the
-    current directory (the repository root), else the fallback ones."""
-    global _CALIBRATION
-    if _CALIBRATION is None:
-        for folder in (BENCH_RESULTS, Path.cwd() / "bench" / "results"):
-            if (folder / "taylor_bar.json").is_file():
-                _CALIBRATION = calibration_from_benchmarks(folder)
-                if _CALIBRATION is not None:
-                    break
-        _CALIBRATION = _CALIBRATION or FALLBACK_CALIBRATION
-    return _CALIBRATION
+def calibration(benchmarks=None) -> dict:
+    """The cost-model constants: read from the benchmark JSON in the folder *benchmarks* when it
+    is given (``pysph-fortran advise --benchmarks bench/results``), else the constants kept in
+    this module (:data:`FALLBACK_CALIBRATION`, which a test holds to the committed benchmarks).
+    Nothing is looked up implicitly, so the advice does not depend on the working directory."""
+    if benchmarks is None:
+        return FALLBACK_CALIBRATION
+    folder = Path(benchmarks)
+    constants = calibration_from_benchmarks(folder)
+    if constants is None:
+        raise CaseError(f"{folder}: no readable benchmark results (taylor_bar.json and the others of "
+                        "bench/results) for the cost model")
+    return constants
 
 
 def _interpolate(rows, n: float) -> float:
@@ -309,7 +307,7 @@ def _steps(case: Case, state, dimension: int) -> tuple[int, float]:
     return (n_steps if steps_by_time is None else steps_by_time), dt
 
 
-def _describe_form(case: Case, label: str, exactness: str, reason: str) -> dict:
+def _describe_form(case: Case, label: str, exactness: str, reason: str, constants=None) -> dict:
     """Count, step and time one model form of the scene."""
     dimension = int(case.dimension)
     particles, state = _create(case)
@@ -323,7 +321,8 @@ def _describe_form(case: Case, label: str, exactness: str, reason: str) -> dict:
     neighbours = sum(c * neighbours_per_particle(dimension, kernel, r) for c, r in zip(counts, ratios)) / sum(counts)
     correction = str(case.sph.get("gradient_correction", "none"))
     direct = (str(case.sph.get("search", "direct")) == "direct") + bool(case.sph.get("search_check", False))
-    seconds = {str(t): estimate_seconds(particles, neighbours, steps, dimension, t, correction, direct)
+    seconds = {str(t): estimate_seconds(particles, neighbours, steps, dimension, t, correction, direct,
+                                        constants=constants)
                for t in _THREADS}
     return {"form": label, "dimension": dimension,
             "geometry": str(case.run.get("geometry", "cartesian")),
@@ -525,14 +524,14 @@ def _one_dimensional_form(case: Case):
 
 # -- warnings --------------------------------------------------------------------------------
 
-def _warnings(case: Case, current: dict) -> list[str]:
+def _warnings(case: Case, current: dict, constants=None) -> list[str]:
     """Settings that cost time or change the answer without the case needing them."""
     found = []
     sph, run = case.sph, case.run
     n, steps, dim = current["particles"], current["steps"], current["dimension"]
     correction = str(sph.get("gradient_correction", "none"))
-    base = estimate_seconds(n, current["neighbours"], steps, dim, 1, correction)
-    direct_one = estimate_seconds(n, 0.0, steps, dim, 1, "none", 1)
+    base = estimate_seconds(n, current["neighbours"], steps, dim, 1, correction, constants=constants)
+    direct_one = estimate_seconds(n, 0.0, steps, dim, 1, "none", 1, constants=constants)
     search = str(sph.get("search", "direct"))
     if search == "direct" and direct_one >= _DIRECT_WARN_MIN_EXTRA_SECONDS:
         given = "" if "search" in sph else " (the default: &sph gives no search)"
@@ -574,7 +573,7 @@ def _warnings(case: Case, current: dict) -> list[str]:
 
 # -- the advice ------------------------------------------------------------------------------
 
-def advise(case_or_path) -> dict:
+def advise(case_or_path, benchmarks=None) -> dict:
     """Advice for a case (a :class:`Case` or a case file path).
 
     Returns a JSON-serialisable dict: ``case`` (name), ``forms`` (the case as given first, then
@@ -582,7 +581,8 @@ def advise(case_or_path) -> dict:
     ``steps``, ``dt``, ``seconds`` per thread count ("1", "2"), ``exactness``, ``reason``,
     ``speedup`` over the case as given, and ``case_text``, the namelist of that form),
     ``leanest`` (True when no cheaper form was found), ``not_cheaper`` (why each candidate form
-    does not apply), ``warnings`` and ``calibration`` (where the constants came from).
+    does not apply), ``warnings`` and ``calibration`` (where the constants came from: the folder
+    *benchmarks* of benchmark JSON when given, else the constants of this module).
     Raises :class:`CaseError` for a case the reader refuses.
     """
     case, name = _load(case_or_path)
@@ -590,7 +590,8 @@ def advise(case_or_path) -> dict:
     dim = int(case.dimension)
     geometry = str(case.run.get("geometry", "cartesian"))
     label = {1: "1D", 2: "2D axisymmetric" if geometry == "axisymmetric" else "2D plane strain", 3: "3D"}[dim]
-    current = _describe_form(case, label, "as given", "the case as written")
+    constants = calibration(benchmarks)
+    current = _describe_form(case, label, "as given", "the case as written", constants)
     candidates = []
     if dim == 3:
         candidates = [("2D axisymmetric", _axisymmetric_form), ("2D plane strain", _plane_strain_form)]
@@ -603,12 +604,12 @@ def advise(case_or_path) -> dict:
             not_cheaper[form_label] = reason
             continue
         alt.run["name"] = f"{case.name or name}_{form_label.split()[-1].lower()}"
-        form = _describe_form(alt, form_label, exactness, reason)
+        form = _describe_form(alt, form_label, exactness, reason, constants)
         forms.append(form)
     for form in forms:
         form["speedup"] = {t: current["seconds"][t] / form["seconds"][t] for t in current["seconds"]}
     return {"case": name, "forms": forms, "leanest": len(forms) == 1, "not_cheaper": not_cheaper,
-            "warnings": _warnings(case, current), "calibration": calibration()["source"]}
+            "warnings": _warnings(case, current, constants), "calibration": constants["source"]}
 
 
 def _seconds(value: float) -> str:

@@ -212,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
         "cost model calibrated by the benchmarks, and warn about settings the case does not need.",
     )
     advise.add_argument("case", metavar="CASE", help="case file (Fortran namelist)")
+    advise.add_argument("--benchmarks", metavar="DIR", type=Path,
+                        help="calibrate the cost model from the benchmark JSON in DIR (e.g. "
+                        "bench/results of a checkout); default: the constants the package keeps")
     advise.add_argument("--json", action="store_true",
                         help="print the advice as a JSON object instead of text")
 
@@ -278,7 +281,7 @@ def _plot(results_path: Path, image: Path, frame: int, field: str, exact: bool,
 
 def _exact_solution(results, wanted: bool):
     """The exact Riemann solution of a 1-D shock-tube case, else None."""
-    from .plot import shock_tube_exact
+    from .riemann import shock_tube_exact
 
     return shock_tube_exact(results.case) if wanted and results.dimension == 1 else None
 
@@ -387,7 +390,7 @@ def _cmd_advise(args) -> int:
 
     from .advise import advise, format_advice
 
-    advice = advise(args.case)   # a missing or bad case file raises CaseError: exit 2, as for run
+    advice = advise(args.case, benchmarks=args.benchmarks)   # a missing or bad case file raises CaseError: exit 2, as for run
     if args.json:
         print(json.dumps(advice, indent=1))
     else:

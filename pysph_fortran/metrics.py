@@ -66,7 +66,7 @@ def _material(frame: dict) -> np.ndarray:
 
 
 def _riemann_l1(results: Results, case: Case, reference: dict) -> float:
-    from .plot import shock_tube_exact
+    from .riemann import shock_tube_exact
 
     exact = shock_tube_exact(case)
     if exact is None:

@@ -36,6 +36,7 @@ from matplotlib.figure import Figure
 
 from .case import Case
 from .results import Results
+from .riemann import SHOCK_TUBE_NAMES, _first, shock_tube_exact
 
 __all__ = [
     "plot_results", "snapshot_figure", "plot_tracers", "tracer_figure", "animate_results",
@@ -44,7 +45,6 @@ __all__ = [
 ]
 
 #: Case names (``run.name``) that are always treated as shock tubes.
-SHOCK_TUBE_NAMES = ("shock_tube", "sod")
 
 #: The ``type`` of virtual wall particles (1 is a real particle, 3 a fixed one).
 WALL_TYPE = 2
@@ -619,70 +619,3 @@ def animate_results(results, path, field: str = "rho", fps: int = 10, every: int
     return written
 
 
-def _first(value, default=0.0) -> float:
-    """First component of a scalar-or-list parameter."""
-    if value is None:
-        return default
-    return float(np.atleast_1d(np.asarray(value, dtype=float))[0])
-
-
-def shock_tube_exact(case: Case | None):
-    """Return ``exact(x, t)`` for a 1-D Riemann-problem case, else ``None``.
-
-    A case qualifies when it is 1-D, has exactly two particle generators and
-    both use the same ``ideal_gas`` material, and either its name is one of
-    :data:`SHOCK_TUBE_NAMES` or both initial velocities are zero.  The left
-    and right states come from the generators' ``density``, ``velocity`` and
-    ``energy`` (``p = (gamma - 1) rho e``); the diaphragm is at the left
-    generator's ``x_max``.  The solver lives in :mod:`pysph_fortran.riemann`.
-    """
-    if case is None or case.dimension is None or int(case.dimension) != 1:
-        return None
-    if len(case.particles) != 2:
-        return None
-    left, right = sorted(case.particles, key=lambda g: _first(g.get("x_min")))
-    materials = [case.material(g.get("material")) for g in (left, right)]
-    if any(m is None or str(m.get("model", "")).lower() != "ideal_gas" for m in materials):
-        return None
-    gammas = {float(m["gamma"]) for m in materials if m.get("gamma") is not None}
-    if len(gammas) != 1:
-        return None
-    gamma = gammas.pop()
-    states = []
-    for generator in (left, right):
-        rho = _first(generator.get("density"), np.nan)
-        u = _first(generator.get("velocity"))
-        p = (gamma - 1.0) * rho * _first(generator.get("energy"), np.nan)
-        states.append((rho, u, p))
-    if not np.all(np.isfinite(states)):
-        return None
-    still = all(u == 0.0 for _, u, _ in states)
-    if not (still or str(case.name or "").lower() in SHOCK_TUBE_NAMES):
-        return None
-    x0 = _first(left.get("x_max"))
-    ends = (_first(left.get("x_min")), _first(right.get("x_max")))
-    speeds = [np.sqrt(gamma * p / rho) for rho, _, p in states]
-    reference = case.reference or {}
-    window = reference.get("window") if str(reference.get("metric", "")) == "riemann_l1" else None
-
-    def valid_range(t):
-        """Where the solution of the infinite tube holds at time t: the particles' free ends
-        send disturbances inward along the characteristics dx/dt = u +- c of the gas at rest."""
-        t = max(float(t), 0.0)
-        low = ends[0] + (states[0][1] + speeds[0]) * t
-        high = ends[1] + (states[1][1] - speeds[1]) * t
-        return (low, high) if low < high else ends
-
-    def exact(x, t):
-        if t <= 0.0:  # the initial discontinuity itself
-            x = np.asarray(x, dtype=float)
-            side = np.where(x < x0, 0, 1)
-            rho, u, p = (np.array([s[i] for s in states])[side] for i in range(3))
-            return {"rho": rho, "u": u, "p": p, "e": p / ((gamma - 1.0) * rho)}
-        from .riemann import exact_solution  # imported lazily
-
-        return exact_solution(x, t, states[0], states[1], gamma, x0)
-
-    exact.valid_range = valid_range
-    exact.window = None if window is None else tuple(float(w) for w in window)
-    return exact

@@ -40,3 +40,7 @@ srcs += files(
   'io/h5part_writer.f90',
   'solver/simulation.f90',
 )
+
+# The version module, from the project version (the one place it is written).
+srcs += configure_file(input: 'core/version.f90.in', output: 'version.f90',
+  configuration: {'VERSION': meson.project_version()})

@@ -11,6 +11,7 @@ module h5part_writer
   use strings, only: to_text
   use case_type, only: case_t
   use parameters, only: kind_string
+  use version, only: code_version
   use xdmf_writer, only: xdmf_sidecar_t, xdmf_start, xdmf_add_frame
   use hdf5_arrays, only: has_member, get_scalar, member_length
   implicit none
@@ -33,14 +34,13 @@ module h5part_writer
     integer :: steps = 0
     real(dp) :: time = 0.0_dp
     integer :: threads = 1
-    real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
+    real(dp) :: phase_seconds(7) = 0.0_dp   !< wall-clock time of search, density, forces, update, output, total, stress
     integer :: counters(4) = 0     !< global searches, insertion sorts, radix sorts, wall returns
   end type run_record_t
 
-  character(len=*), parameter :: code_version = 'pysph-fortran 0.1.0'
   character(len=*), parameter :: counter_names(4) = [character(len=24) :: 'search_global', &
     'search_insertion_sorts', 'search_radix_sorts', 'wall_returns']
-  character(len=*), parameter :: wall_names(7) = [character(len=12) :: 'wall_search', 'wall_density', &
+  character(len=*), parameter :: phase_names(7) = [character(len=12) :: 'wall_search', 'wall_density', &
     'wall_forces', 'wall_update', 'wall_output', 'wall_total', 'wall_stress']
 
 contains
@@ -229,8 +229,8 @@ contains
     if (status == 0) call write_real_attribute(file%run_id, 'time', [record%time], status)
     if (status == 0) call write_integer_attribute(file%run_id, 'frames', file%frames, status)
     if (status == 0) call write_integer_attribute(file%run_id, 'threads', record%threads, status)
-    do k = 1, size(wall_names)
-      if (status == 0) call write_real_attribute(file%run_id, trim(wall_names(k)), [record%wall(k)], status)
+    do k = 1, size(phase_names)
+      if (status == 0) call write_real_attribute(file%run_id, trim(phase_names(k)), [record%phase_seconds(k)], status)
     end do
     do k = 1, size(counter_names)
       if (status == 0) call write_integer_attribute(file%run_id, trim(counter_names(k)), record%counters(k), status)

@@ -32,7 +32,7 @@ module restart_state
     integer :: wall_returns = 0
     real(dp) :: time = 0.0_dp, dt = 0.0_dp, dt_previous = 0.0_dp, dt_floor = 0.0_dp
     real(dp) :: next_output_time = 0.0_dp, removed_mass = 0.0_dp
-    real(dp) :: wall(7) = 0.0_dp   !< phase timers, carried on
+    real(dp) :: phase_seconds(7) = 0.0_dp   !< phase timers, carried on
   end type restart_scalars_t
 
   type, extends(field_visitor_t) :: field_writer_t
@@ -117,7 +117,7 @@ contains
     if (status == 0) call put_scalar(group_id, 'dt_floor', scalars%dt_floor, status)
     if (status == 0) call put_scalar(group_id, 'next_output_time', scalars%next_output_time, status)
     if (status == 0) call put_scalar(group_id, 'removed_mass', scalars%removed_mass, status)
-    if (status == 0) call put_array(group_id, 'wall_times', scalars%wall, status)
+    if (status == 0) call put_array(group_id, 'wall_times', scalars%phase_seconds, status)
     if (status == 0) call put_scalar(group_id, 'n', p%n, status)
     values = traits(p)
     do k = 1, size(trait_names)
@@ -254,9 +254,9 @@ contains
     if (status == 0) call get_scalar(group_id, 'dt_floor', scalars%dt_floor, status)
     if (status == 0) call get_scalar(group_id, 'next_output_time', scalars%next_output_time, status)
     if (status == 0) call get_scalar(group_id, 'removed_mass', scalars%removed_mass, status)
-    allocate (wall(size(scalars%wall)))
-    if (status == 0) call get_array(group_id, 'wall_times', wall, size(scalars%wall), status)
-    if (status == 0 .and. size(wall) == size(scalars%wall)) scalars%wall = wall
+    allocate (wall(size(scalars%phase_seconds)))
+    if (status == 0) call get_array(group_id, 'wall_times', wall, size(scalars%phase_seconds), status)
+    if (status == 0 .and. size(wall) == size(scalars%phase_seconds)) scalars%phase_seconds = wall
     if (status == 0) call get_scalar(group_id, 'n', n, status)
   end subroutine read_scalars
 

@@ -71,7 +71,7 @@ module simulation
     logical :: ready = .false.         !< particles exist: the run can step and write frames
     logical :: failed = .false.
     character(len=:), allocatable :: failure
-    real(dp) :: wall(7) = 0.0_dp   !< search, density, forces, update, output, total, stress
+    real(dp) :: phase_seconds(7) = 0.0_dp   !< wall-clock time of search, density, forces, update, output, total, stress
     integer :: removed_count = 0       !< material particles that left the domain
     integer :: wall_returns = 0        !< particles put back out of a wall (keep_out_of_walls)
     real(dp) :: removed_mass = 0.0_dp
@@ -154,8 +154,8 @@ contains
     sim%removed_count = scalars%removed_count
     sim%removed_mass = scalars%removed_mass
     sim%wall_returns = scalars%wall_returns
-    sim%wall = scalars%wall
-    sim%clock_start = sim%clock_start - int(scalars%wall(phase_total) * real(clock_rate(), dp), i8)
+    sim%phase_seconds = scalars%phase_seconds
+    sim%clock_start = sim%clock_start - int(scalars%phase_seconds(phase_total) * real(clock_rate(), dp), i8)
     call h5part_resume_after(sim%output, scalars%frame, output_names(sim%p), integer_output_names(sim%p), error)
     if (allocated(error)) return
     ! The rates of the restored state are those of the frame; the next step reads them and, for
@@ -592,8 +592,8 @@ contains
     scalars%dt_floor = sim%dt_floor
     scalars%next_output_time = sim%next_output_time
     scalars%removed_mass = sim%removed_mass
-    scalars%wall = sim%wall
-    scalars%wall(phase_total) = seconds_since(sim%clock_start)
+    scalars%phase_seconds = sim%phase_seconds
+    scalars%phase_seconds(phase_total) = seconds_since(sim%clock_start)
     call restart_write(sim%output%file_id, scalars, sim%p, sim%search, sim%reference, error)
   end subroutine write_restart_record
 
@@ -614,8 +614,8 @@ contains
     record%time = sim%time
     record%threads = 1
     !$ record%threads = omp_get_max_threads()
-    sim%wall(phase_total) = seconds_since(sim%clock_start)
-    record%wall = sim%wall
+    sim%phase_seconds(phase_total) = seconds_since(sim%clock_start)
+    record%phase_seconds = sim%phase_seconds
     record%counters = [sim%search%global_searches, sim%search%insertion_sorts, sim%search%radix_sorts, &
       sim%wall_returns]
     call h5part_write_run(sim%output, record, error)
@@ -755,7 +755,7 @@ contains
     integer(i8) :: now, rate
 
     call system_clock(now, rate)
-    sim%wall(phase) = sim%wall(phase) + real(now - t0, dp) / real(rate, dp)
+    sim%phase_seconds(phase) = sim%phase_seconds(phase) + real(now - t0, dp) / real(rate, dp)
     t0 = now
   end subroutine add_time
 
