@@ -433,14 +433,14 @@ contains
       call system_clock(t(0), rate)
       call compute_codes(x, box_side(box_factor, kappa, skin_factor, h_max), grid, codes)
       call system_clock(t(1))
-      call sort_codes(codes, order, sort_radix, .false., x, used)
+      call sort_codes(codes, order, sort_radix, previous_sorted=.false., x=x, used=used)
       call system_clock(t(2))
       xs = x(:, order)
       hs = h(order)
       call system_clock(t(3))
       call build_candidates(xs, hs, codes, grid, kappa, skin_factor * h_max, start, candidates, buffers)
       call system_clock(t(4))
-      call candidates_to_pairs(xs, hs, kappa, start, candidates, pairs, 0, scratch, .false.)
+      call candidates_to_pairs(xs, hs, kappa, start, candidates, pairs, 0, scratch, values=.false.)
       call system_clock(t(5))
       do phase = 1, 5
         seconds(phase) = real(t(phase) - t(phase - 1), dp) / real(rate, dp)
@@ -466,7 +466,7 @@ contains
 
     allocate (codes(size(x_before, 2)), order(size(x_before, 2)))
     call compute_codes(x_before, box_factor * h_max, grid, codes)
-    call sort_codes(codes, order, sort_radix, .false., x_before, used)
+    call sort_codes(codes, order, sort_radix, previous_sorted=.false., x=x_before, used=used)
     moved = x_after(:, order)
     call compute_codes(moved, box_factor * h_max, grid, codes)
     descents = 0
@@ -482,7 +482,7 @@ contains
       method = sort_auto
     end select
     call system_clock(t0, rate)
-    call sort_codes(codes, order, method, .true., moved, used)
+    call sort_codes(codes, order, method, previous_sorted=.true., x=moved, used=used)
     call system_clock(t1)
     seconds = real(t1 - t0, dp) / real(rate, dp)
   end subroutine backend_time_resort

@@ -25,7 +25,7 @@ contains
     character(len=*), intent(in) :: case_path, out_path
     integer, intent(out) :: handle, status
     character(len=2048), intent(out) :: message
-    call backend_create(case_path, out_path, .false., handle, status, message)
+    call backend_create(case_path, out_path, restart=.false., handle=handle, status=status, message=message)
   end subroutine api_create
 
   !> Continue the run of a case that wrote results_path, from its last complete frame, writing
@@ -34,7 +34,7 @@ contains
     character(len=*), intent(in) :: case_path, results_path
     integer, intent(out) :: handle, status
     character(len=2048), intent(out) :: message
-    call backend_create(case_path, results_path, .true., handle, status, message)
+    call backend_create(case_path, results_path, restart=.true., handle=handle, status=status, message=message)
   end subroutine api_restart
 
   !> Read and validate a case file without running it.

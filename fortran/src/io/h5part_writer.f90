@@ -13,7 +13,8 @@ module h5part_writer
   use parameters, only: kind_string
   use version, only: code_version
   use xdmf_writer, only: xdmf_sidecar_t, xdmf_start, xdmf_add_frame
-  use hdf5_arrays, only: has_member, get_scalar, member_length
+  use hdf5_arrays, only: has_member, get_scalar, member_length, write_string_attribute, write_real_attribute, &
+    write_integer_attribute
   implicit none
   private
   public :: h5part_file_t, h5part_create, h5part_open_existing, h5part_resume_after, h5part_write_frame, h5part_write_run, h5part_close
@@ -249,80 +250,5 @@ contains
     call h5fclose_f(file%file_id, status)
     file%is_open = .false.
   end subroutine h5part_close
-
-  ! ---- attributes; an existing attribute of the same name is replaced
-
-  subroutine replace_attribute(object_id, name, status)
-    integer(hid_t), intent(in) :: object_id
-    character(len=*), intent(in) :: name
-    integer, intent(out) :: status
-    logical :: exists
-
-    call h5aexists_f(object_id, name, exists, status)
-    if (status == 0 .and. exists) call h5adelete_f(object_id, name, status)
-  end subroutine replace_attribute
-
-  subroutine write_string_attribute(object_id, name, text, status)
-    integer(hid_t), intent(in) :: object_id
-    character(len=*), intent(in) :: name, text
-    integer, intent(out) :: status
-    integer(hid_t) :: type_id, space_id, attr_id
-    integer(hsize_t) :: dims(1)
-    character(len=max(len(text), 1)) :: buffer
-
-    buffer = text
-    dims(1) = 1
-    call replace_attribute(object_id, name, status)
-    if (status /= 0) return
-    call h5tcopy_f(H5T_FORTRAN_S1, type_id, status)
-    if (status == 0) call h5tset_size_f(type_id, int(len(buffer), size_t), status)
-    if (status == 0) call h5tset_strpad_f(type_id, H5T_STR_NULLPAD_F, status)
-    if (status == 0) call h5screate_f(H5S_SCALAR_F, space_id, status)
-    if (status == 0) call h5acreate_f(object_id, name, type_id, space_id, attr_id, status)
-    if (status == 0) call h5awrite_f(attr_id, type_id, buffer, dims, status)
-    if (status == 0) call h5aclose_f(attr_id, status)
-    if (status == 0) call h5sclose_f(space_id, status)
-    if (status == 0) call h5tclose_f(type_id, status)
-  end subroutine write_string_attribute
-
-  subroutine write_real_attribute(object_id, name, values, status)
-    integer(hid_t), intent(in) :: object_id
-    character(len=*), intent(in) :: name
-    real(dp), intent(in) :: values(:)
-    integer, intent(out) :: status
-    integer(hid_t) :: space_id, attr_id
-    integer(hsize_t) :: dims(1)
-
-    dims(1) = size(values)
-    call replace_attribute(object_id, name, status)
-    if (status /= 0) return
-    if (size(values) == 1) then
-      call h5screate_f(H5S_SCALAR_F, space_id, status)
-    else
-      call h5screate_simple_f(1, dims, space_id, status)
-    end if
-    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_DOUBLE, space_id, attr_id, status)
-    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_DOUBLE, values, dims, status)
-    if (status == 0) call h5aclose_f(attr_id, status)
-    if (status == 0) call h5sclose_f(space_id, status)
-  end subroutine write_real_attribute
-
-  subroutine write_integer_attribute(object_id, name, value, status)
-    integer(hid_t), intent(in) :: object_id
-    character(len=*), intent(in) :: name
-    integer, intent(in) :: value
-    integer, intent(out) :: status
-    integer(hid_t) :: space_id, attr_id
-    integer(hsize_t) :: dims(1)
-
-    dims(1) = 1
-    call replace_attribute(object_id, name, status)
-    if (status /= 0) return
-    call h5screate_f(H5S_SCALAR_F, space_id, status)
-    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_INTEGER, space_id, attr_id, status)
-    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_INTEGER, value, dims, status)
-    if (status == 0) call h5aclose_f(attr_id, status)
-    if (status == 0) call h5sclose_f(space_id, status)
-  end subroutine write_integer_attribute
 
 end module h5part_writer

@@ -1,5 +1,6 @@
-!> Whole arrays and scalars in and out of an HDF5 group, for the restart record: each array is
-!> one dataset of its own shape (the particle index last), each scalar an attribute. A status
+!> Whole arrays and scalars in and out of an HDF5 group, for the results file and its restart
+!> record: each array is one dataset of its own shape (the particle index last), each scalar an
+!> attribute (an existing attribute of the same name is replaced). A status
 !> other than 0 means the HDF5 call failed; callers turn it into an error with context.
 module hdf5_arrays
   use hdf5
@@ -7,6 +8,7 @@ module hdf5_arrays
   implicit none
   private
   public :: put_array, get_array, put_scalar, get_scalar, has_member, member_length
+  public :: write_string_attribute, write_real_attribute, write_integer_attribute
 
   interface put_array
     module procedure put_real1, put_real2, put_real3, put_int1
@@ -262,14 +264,7 @@ contains
     character(len=*), intent(in) :: name
     real(dp), intent(in) :: value
     integer, intent(out) :: status
-    integer(hid_t) :: space_id, attr_id
-    integer(hsize_t), parameter :: dims(1) = 1
-
-    call h5screate_f(H5S_SCALAR_F, space_id, status)
-    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_DOUBLE, space_id, attr_id, status)
-    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_DOUBLE, value, dims, status)
-    if (status == 0) call h5aclose_f(attr_id, status)
-    if (status == 0) call h5sclose_f(space_id, status)
+    call write_real_attribute(object_id, name, [value], status)
   end subroutine put_real_scalar
 
   subroutine put_int_scalar(object_id, name, value, status)
@@ -277,14 +272,7 @@ contains
     character(len=*), intent(in) :: name
     integer, intent(in) :: value
     integer, intent(out) :: status
-    integer(hid_t) :: space_id, attr_id
-    integer(hsize_t), parameter :: dims(1) = 1
-
-    call h5screate_f(H5S_SCALAR_F, space_id, status)
-    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_INTEGER, space_id, attr_id, status)
-    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_INTEGER, value, dims, status)
-    if (status == 0) call h5aclose_f(attr_id, status)
-    if (status == 0) call h5sclose_f(space_id, status)
+    call write_integer_attribute(object_id, name, value, status)
   end subroutine put_int_scalar
 
   subroutine get_real_scalar(object_id, name, value, status)
@@ -314,5 +302,80 @@ contains
     if (status == 0) call h5aread_f(attr_id, H5T_NATIVE_INTEGER, value, dims, status)
     if (status == 0) call h5aclose_f(attr_id, status)
   end subroutine get_int_scalar
+
+  ! ---- attributes; an existing attribute of the same name is replaced
+
+  subroutine replace_attribute(object_id, name, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name
+    integer, intent(out) :: status
+    logical :: exists
+
+    call h5aexists_f(object_id, name, exists, status)
+    if (status == 0 .and. exists) call h5adelete_f(object_id, name, status)
+  end subroutine replace_attribute
+
+  subroutine write_string_attribute(object_id, name, text, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name, text
+    integer, intent(out) :: status
+    integer(hid_t) :: type_id, space_id, attr_id
+    integer(hsize_t) :: dims(1)
+    character(len=max(len(text), 1)) :: buffer
+
+    buffer = text
+    dims(1) = 1
+    call replace_attribute(object_id, name, status)
+    if (status /= 0) return
+    call h5tcopy_f(H5T_FORTRAN_S1, type_id, status)
+    if (status == 0) call h5tset_size_f(type_id, int(len(buffer), size_t), status)
+    if (status == 0) call h5tset_strpad_f(type_id, H5T_STR_NULLPAD_F, status)
+    if (status == 0) call h5screate_f(H5S_SCALAR_F, space_id, status)
+    if (status == 0) call h5acreate_f(object_id, name, type_id, space_id, attr_id, status)
+    if (status == 0) call h5awrite_f(attr_id, type_id, buffer, dims, status)
+    if (status == 0) call h5aclose_f(attr_id, status)
+    if (status == 0) call h5sclose_f(space_id, status)
+    if (status == 0) call h5tclose_f(type_id, status)
+  end subroutine write_string_attribute
+
+  subroutine write_real_attribute(object_id, name, values, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name
+    real(dp), intent(in) :: values(:)
+    integer, intent(out) :: status
+    integer(hid_t) :: space_id, attr_id
+    integer(hsize_t) :: dims(1)
+
+    dims(1) = size(values)
+    call replace_attribute(object_id, name, status)
+    if (status /= 0) return
+    if (size(values) == 1) then
+      call h5screate_f(H5S_SCALAR_F, space_id, status)
+    else
+      call h5screate_simple_f(1, dims, space_id, status)
+    end if
+    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_DOUBLE, space_id, attr_id, status)
+    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_DOUBLE, values, dims, status)
+    if (status == 0) call h5aclose_f(attr_id, status)
+    if (status == 0) call h5sclose_f(space_id, status)
+  end subroutine write_real_attribute
+
+  subroutine write_integer_attribute(object_id, name, value, status)
+    integer(hid_t), intent(in) :: object_id
+    character(len=*), intent(in) :: name
+    integer, intent(in) :: value
+    integer, intent(out) :: status
+    integer(hid_t) :: space_id, attr_id
+    integer(hsize_t) :: dims(1)
+
+    dims(1) = 1
+    call replace_attribute(object_id, name, status)
+    if (status /= 0) return
+    call h5screate_f(H5S_SCALAR_F, space_id, status)
+    if (status == 0) call h5acreate_f(object_id, name, H5T_NATIVE_INTEGER, space_id, attr_id, status)
+    if (status == 0) call h5awrite_f(attr_id, H5T_NATIVE_INTEGER, value, dims, status)
+    if (status == 0) call h5aclose_f(attr_id, status)
+    if (status == 0) call h5sclose_f(space_id, status)
+  end subroutine write_integer_attribute
 
 end module hdf5_arrays

@@ -238,20 +238,20 @@ contains
     select case (dim)
     case (1)
       call put(unit, '        <Geometry GeometryType="X_Y">', status)
-      call put(unit, '          ' // data_item(sidecar, group, 'x', n, .false.), status)
+      call put(unit, '          ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
       call put(unit, '          <DataItem ItemType="Function" Function="$0 - $0" Dimensions="' // n // '">', &
         status)
-      call put(unit, '            ' // data_item(sidecar, group, 'x', n, .false.), status)
+      call put(unit, '            ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
       call put(unit, '          </DataItem>', status)
     case (2)
       call put(unit, '        <Geometry GeometryType="X_Y">', status)
-      call put(unit, '          ' // data_item(sidecar, group, 'x', n, .false.), status)
-      call put(unit, '          ' // data_item(sidecar, group, 'y', n, .false.), status)
+      call put(unit, '          ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
+      call put(unit, '          ' // data_item(sidecar, group, 'y', n, is_integer=.false.), status)
     case default
       call put(unit, '        <Geometry GeometryType="X_Y_Z">', status)
-      call put(unit, '          ' // data_item(sidecar, group, 'x', n, .false.), status)
-      call put(unit, '          ' // data_item(sidecar, group, 'y', n, .false.), status)
-      call put(unit, '          ' // data_item(sidecar, group, 'z', n, .false.), status)
+      call put(unit, '          ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
+      call put(unit, '          ' // data_item(sidecar, group, 'y', n, is_integer=.false.), status)
+      call put(unit, '          ' // data_item(sidecar, group, 'z', n, is_integer=.false.), status)
     end select
     call put(unit, '        </Geometry>', status)
     do k = 1, size(sidecar%names)
@@ -267,9 +267,9 @@ contains
         call put(unit, '          <DataItem ItemType="Function" Function="JOIN($0, $1, $2)" Dimensions="' // &
           n // ' 3">', status)
       end if
-      call put(unit, '            ' // data_item(sidecar, group, 'vx', n, .false.), status)
-      call put(unit, '            ' // data_item(sidecar, group, 'vy', n, .false.), status)
-      if (dim == 3) call put(unit, '            ' // data_item(sidecar, group, 'vz', n, .false.), status)
+      call put(unit, '            ' // data_item(sidecar, group, 'vx', n, is_integer=.false.), status)
+      call put(unit, '            ' // data_item(sidecar, group, 'vy', n, is_integer=.false.), status)
+      if (dim == 3) call put(unit, '            ' // data_item(sidecar, group, 'vz', n, is_integer=.false.), status)
       call put(unit, '          </DataItem>', status)
       call put(unit, '        </Attribute>', status)
     end if
@@ -301,15 +301,15 @@ contains
     call put(unit, '          <DataItem ItemType="Function" Function="JOIN($0, $1, $2, $3, $4, $5)" ' // &
       'Dimensions="' // n // ' 6">', status)
     call put_normal(unit, sidecar, group, 'sxx', n, status)
-    call put(unit, '            ' // data_item(sidecar, group, 'sxy', n, .false.), status)
+    call put(unit, '            ' // data_item(sidecar, group, 'sxy', n, is_integer=.false.), status)
     if (dim == 3) then
-      call put(unit, '            ' // data_item(sidecar, group, 'szx', n, .false.), status)
+      call put(unit, '            ' // data_item(sidecar, group, 'szx', n, is_integer=.false.), status)
     else
       call put_zero(unit, sidecar, group, n, status)
     end if
     call put_normal(unit, sidecar, group, 'syy', n, status)
     if (dim == 3) then
-      call put(unit, '            ' // data_item(sidecar, group, 'syz', n, .false.), status)
+      call put(unit, '            ' // data_item(sidecar, group, 'syz', n, is_integer=.false.), status)
     else
       call put_zero(unit, sidecar, group, n, status)
     end if
@@ -326,8 +326,8 @@ contains
     integer, intent(inout) :: status
 
     call put(unit, '            <DataItem ItemType="Function" Function="$0 - $1" Dimensions="' // n // '">', status)
-    call put(unit, '              ' // data_item(sidecar, group, name, n, .false.), status)
-    call put(unit, '              ' // data_item(sidecar, group, 'p', n, .false.), status)
+    call put(unit, '              ' // data_item(sidecar, group, name, n, is_integer=.false.), status)
+    call put(unit, '              ' // data_item(sidecar, group, 'p', n, is_integer=.false.), status)
     call put(unit, '            </DataItem>', status)
   end subroutine put_normal
 
@@ -339,7 +339,7 @@ contains
     integer, intent(inout) :: status
 
     call put(unit, '            <DataItem ItemType="Function" Function="$0 - $0" Dimensions="' // n // '">', status)
-    call put(unit, '              ' // data_item(sidecar, group, 'sxx', n, .false.), status)
+    call put(unit, '              ' // data_item(sidecar, group, 'sxx', n, is_integer=.false.), status)
     call put(unit, '            </DataItem>', status)
   end subroutine put_zero
 

@@ -229,7 +229,7 @@ contains
           lambda(i) = material%bulk_modulus - 2.0_dp * material%shear_modulus / 3.0_dp
         end associate
       end do
-      call reference_init(sim%reference, sim%p, sim%pairs, lambda, mu, &
+      call reference_init(sim%reference, sim%p, sim%pairs, lambda, mu, quadratic=&
         sim%case%sph%gradient_correction == correction_quadratic)
       call add_time(sim, phase_search, t0)
     end if
@@ -250,7 +250,7 @@ contains
     continuity = sim%case%sph%density == density_continuity
     t0 = clock()
     call predict(sim%p, sim%dt_previous, continuity, kernel_w(sim%case%sph%kernel, sim%p%dim, 0.0_dp, 1.0_dp))
-    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .false.)
+    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, kicked=.false.)
     call add_time(sim, phase_update, t0)
     if (sim%case%sph%formulation == formulation_total_lagrangian) then
       call synchronise_total_lagrangian(sim, t0)
@@ -295,14 +295,14 @@ contains
     if (sim%p%strength) then
       if (sim%p%artificial_stress) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
       if (.not. fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
-        continuity, .false., sim%p)
+        continuity=continuity, pair_sums_done=.false., p=sim%p)
     end if
     call add_time(sim, phase_stress, t0)
     call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%sph, sim%case%sph%kernel, &
-      sim%case%run%gravity, fused, sim%p)
+      sim%case%run%gravity, gradient_sums=fused, p=sim%p)
     call add_time(sim, phase_forces, t0)
-    if (fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, continuity, &
-      .true., sim%p)
+    if (fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
+      continuity=continuity, pair_sums_done=.true., p=sim%p)
     if (sim%p%strength) call stress_rates(sim%case%materials, sim%p)
     call add_time(sim, phase_stress, t0)
     end if
@@ -355,12 +355,12 @@ contains
         sim%time < sim%case%run%damping_time)) call damp(sim%p, sim%case%run%damping)
     call apply_wall_friction(sim%p, 0.5_dp * (sim%dt_previous + dt))
     call kick(sim%p, sim%dt_previous, dt, continuity, kernel_w(sim%case%sph%kernel, sim%p%dim, 0.0_dp, 1.0_dp))
-    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, .true.)
+    if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, kicked=.true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
       call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
-      call drift(sim%p, dt, .true.)
+      call drift(sim%p, dt, use_x_dot=.true.)
     else
-      call drift(sim%p, dt, .false.)
+      call drift(sim%p, dt, use_x_dot=.false.)
     end if
     report = find_runaway(sim%p, dt, sim%case%sph%xsph_epsilon > 0.0_dp)
     if (len(report) > 0) then
