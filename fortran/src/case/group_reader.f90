@@ -492,6 +492,7 @@ contains
     integer :: k, count, start, bar
 
     value = 0
+    k = 0
     call self%get(name, chosen, error)
     if (allocated(error)) return
     if (present(text)) text = chosen
@@ -508,7 +509,7 @@ contains
       if (choices(start:start + bar - 2) == chosen) k = count
       start = start + bar
     end do
-    if (count /= size(codes)) then
+    if (count /= size(codes) .or. k == 0) then
       call fatal_error(error, status_case_error, '&' // self%group%name // ': parameter ' // name // ' has ' // &
         to_text(count) // ' choices in the parameter table but the reader maps ' // to_text(size(codes)))
       return

@@ -13,8 +13,8 @@ module h5part_writer
   use parameters, only: kind_string
   use version, only: code_version
   use xdmf_writer, only: xdmf_sidecar_t, xdmf_start, xdmf_add_frame
-  use hdf5_arrays, only: has_member, get_scalar, member_length, write_string_attribute, write_real_attribute, &
-    write_integer_attribute
+  use hdf5_arrays, only: has_member, get_scalar, member_length, write_string_attribute, &
+    write_real_attribute, write_integer_attribute
   implicit none
   private
   public :: h5part_file_t, h5part_create, h5part_open_existing, h5part_resume_after, h5part_write_frame, h5part_write_run, h5part_close

@@ -16,7 +16,8 @@ module material_models
   use particles, only: particles_t, true_density
   use group_reader, only: group_reader_t, check_parameters_for, only_parameters, has_entry, entry_line, where
   use material_traits, only: material_traits_t
-  use ideal_gas, only: ideal_gas_state, ideal_gas_settings_t, read_ideal_gas, ideal_gas_traits, ideal_gas_parameters
+  use ideal_gas, only: ideal_gas_state, ideal_gas_settings_t, read_ideal_gas, ideal_gas_traits, &
+    ideal_gas_parameters
   use elastic_solid, only: elastic_pressure, elastic_sound_speed, elastic_traits
   use von_mises, only: von_mises_return, von_mises_settings_t, read_von_mises, von_mises_traits, &
     von_mises_parameters

@@ -9,18 +9,17 @@ module simulation
     correction_quadratic, correction_none
   use case_reader, only: read_case
   use particles, only: particles_t, id_order, type_virtual, true_density
-  use particle_fields, only: field_info_t, field_visitor_t, particle_field_table, reorder_particles, keep_particles, &
-    output_names, integer_output_names, readable_names, find_component, visit_field, field_present, &
-    group_strength, &
-    group_volumetric, group_walls
+  use particle_fields, only: field_info_t, field_visitor_t, particle_field_table, reorder_particles, &
+    keep_particles, output_names, integer_output_names, readable_names, find_component, visit_field, &
+    field_present, group_strength, group_volumetric, group_walls
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
   use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
   use density, only: summation_density, continuity_rate, shepard_density
   use material_models, only: update_material_state, stress_rates, return_mapping
-  use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, plain_pairs, &
-    reconstructed_viscosity
+  use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, &
+    plain_pairs, reconstructed_viscosity
   use total_lagrangian, only: reference_state_t, reference_init, reference_rates
   use mirror_walls, only: wall_pairs_t, build_wall_pairs, reflect_escapers
   use stress_tensor, only: von_mises_stress
