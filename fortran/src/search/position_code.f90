@@ -35,6 +35,15 @@ module position_code
     integer(i8) :: boxes(3) = 1       !< boxes per axis
   end type code_grid_t
 
+  !> What a global search needs to know to draw each box's territory: the kernel support kappa
+  !> (radius kappa h), the skin, the largest h, the rounding slack, whether boxes are in x
+  !> order, and the box grid.
+  type :: territory_t
+    real(dp) :: kappa = 2.0_dp, skin = 0.0_dp, h_max = 0.0_dp, slack = 0.0_dp
+    logical :: in_x_order = .true.
+    type(code_grid_t) :: grid
+  end type territory_t
+
   !> One thread's candidate rows during a global search, kept between searches: a fresh
   !> buffer each search costs more in page faults than the search itself at 1e6 particles.
   type :: thread_buffer_t
@@ -244,6 +253,7 @@ contains
     integer :: n, n_groups, i, g, thread, threads, first_group, last_group, used, k
     real(dp) :: h_max, slack
     logical :: in_x_order
+    type(territory_t) :: territory
 
     n = size(x, 2)
     if (allocated(start)) deallocate (start)
@@ -278,6 +288,8 @@ contains
     ! the territories are widened by a few ulps of the largest coordinate.
     slack = 64.0_dp * epsilon(1.0_dp) * (maxval(abs(grid%origin)) + grid%box * real(maxval(grid%boxes), dp))
 
+    territory = territory_t(kappa=kappa, skin=skin, h_max=h_max, slack=slack, in_x_order=in_x_order, grid=grid)
+
     max_threads = 1
     !$ max_threads = omp_get_max_threads()
     if (allocated(buffers)) then
@@ -285,7 +297,7 @@ contains
     end if
     if (.not. allocated(buffers)) allocate (buffers(max_threads))
 
-    !$omp parallel default(none) shared(x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, group_start, &
+    !$omp parallel default(none) shared(x, h, codes, territory, group_start, &
     !$omp box_code, n_groups, start, candidates, n, buffers, spare) &
     !$omp private(thread, threads, first_group, last_group, used, i, k) if(n >= parallel_pairs)
     thread = 0
@@ -296,8 +308,8 @@ contains
     last_group = int((int(n_groups, i8) * (thread + 1)) / threads)
     if (.not. allocated(buffers(thread + 1)%values)) allocate (buffers(thread + 1)%values(1024))
     used = 0
-    call scan_groups(first_group, last_group, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, &
-      slack, in_x_order, start, buffers(thread + 1)%values, used)
+    call scan_groups(first_group, last_group, group_start, box_code, x, h, codes, territory, start, &
+      buffers(thread + 1)%values, used)
     !$omp barrier
     !$omp single
     ! start(i) holds row lengths so far: turn them into row starts.
@@ -328,24 +340,22 @@ contains
   end subroutine build_candidates
 
   !> Candidates of box groups first_group..last_group (one thread's share), appended to buffer.
-  subroutine scan_groups(first_group, last_group, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, &
-      slack, in_x_order, start, buffer, used)
+  subroutine scan_groups(first_group, last_group, group_start, box_code, x, h, codes, territory, start, buffer, used)
     integer, intent(in) :: first_group, last_group, group_start(:)
     integer(i8), intent(in) :: box_code(:)
-    real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max, slack
-    logical, intent(in) :: in_x_order
+    real(dp), intent(in) :: x(:, :), h(:)
     integer(i8), intent(in) :: codes(:)
-    type(code_grid_t), intent(in) :: grid
+    type(territory_t), intent(in) :: territory
     integer, intent(inout) :: start(:)
     integer, allocatable, intent(inout) :: buffer(:)
     integer, intent(inout) :: used
     type(box_pool_t) :: pool
     integer :: g
 
-    call init_pool(pool, grid, kappa * h_max + skin)
+    call init_pool(pool, territory%grid, territory%kappa * territory%h_max + territory%skin)
     do g = first_group, last_group
-      call fill_pool(g, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, pool)
-      call keep_from_pool(g, group_start, x, h, kappa, skin, pool, start, buffer, used)
+      call fill_pool(g, group_start, box_code, x, h, codes, territory, pool)
+      call keep_from_pool(g, group_start, x, h, territory%kappa, territory%skin, pool, start, buffer, used)
     end do
   end subroutine scan_groups
 
@@ -374,18 +384,25 @@ contains
   !> meet, the part of the row's code run within the territory's chord through the row. The
   !> territory of the box is the union of its particles' territories: from the box's extent
   !> (its particles' bounding box), with the largest radius among them.
-  subroutine fill_pool(g, group_start, box_code, x, h, codes, grid, kappa, skin, h_max, slack, in_x_order, pool)
+  subroutine fill_pool(g, group_start, box_code, x, h, codes, territory, pool)
     integer, intent(in) :: g, group_start(:)
     integer(i8), intent(in) :: box_code(:)   !< code of each box group
-    real(dp), intent(in) :: x(:, :), h(:), kappa, skin, h_max, slack
-    logical, intent(in) :: in_x_order
+    real(dp), intent(in) :: x(:, :), h(:)
     integer(i8), intent(in) :: codes(:)
-    type(code_grid_t), intent(in) :: grid
+    type(territory_t), intent(in) :: territory
     type(box_pool_t), intent(inout) :: pool
     integer :: dim, offset, first, last, g_first, g_last, m, k, below, not_above, d
     integer(i8) :: box(3), lo_x, hi_x, by, bz, dy, dz, code_row, xlo, xhi
     real(dp) :: radius, lower(3), upper(3), gap2, chord, half_kappa, h_box
+    real(dp) :: kappa, skin, h_max, slack
+    logical :: in_x_order
 
+    kappa = territory%kappa
+    skin = territory%skin
+    h_max = territory%h_max
+    slack = territory%slack
+    in_x_order = territory%in_x_order
+    associate (grid => territory%grid)
     dim = grid%dim
     half_kappa = kappa * 0.5_dp
     g_first = group_start(g)
@@ -492,6 +509,7 @@ contains
         pool%n = m
       end do
     end do
+    end associate
   end subroutine fill_pool
 
   !> Room for at least `needed` particles in the pool, keeping its contents.
