@@ -220,8 +220,6 @@ contains
     call backend_time_resort(sort, box_factor, x_before, x_after, h_max, seconds, used, descents)
   end subroutine api_time_resort
 
-  !> Names of the real per-particle fields of a simulation (blank-separated); id, type and
-  !> material come on top as integers.
   !> The traits of material model number `index` (1 to count; count is returned for any index):
   !> its name, whether it is a solid (strength), its pressure follows the volumetric strain,
   !> it is granular, needs a loading curve, its history size, and whether it is plastic.
@@ -235,6 +233,8 @@ contains
       plastic)
   end subroutine api_material_traits
 
+  !> Names of the real per-particle fields of a simulation (blank-separated); id, type and
+  !> material come on top as integers.
   subroutine api_field_names(handle, names, status)
     integer, intent(in) :: handle
     character(len=2048), intent(out) :: names
