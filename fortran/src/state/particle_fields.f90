@@ -347,7 +347,7 @@ contains
     type(particles_t), intent(in) :: p
     character(len=16), allocatable :: names(:)
 
-    names = [listed_names(p, integers=.false., outputs_only=.false.), &
+    names = [character(len=16) :: listed_names(p, integers=.false., outputs_only=.false.), &
              listed_names(p, integers=.true., outputs_only=.false.)]
   end function readable_names
 
@@ -363,7 +363,7 @@ contains
       if (outputs_only .and. .not. table(k)%output) cycle
       if (len_trim(table(k)%components) == 0) cycle
       if (.not. field_present(p, table(k))) cycle
-      names = [names, field_components(table(k), p%dim)]
+      names = [character(len=16) :: names, field_components(table(k), p%dim)]
     end do
   end function listed_names
 
