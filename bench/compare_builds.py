@@ -30,14 +30,15 @@ sys.path.insert(0, str(ROOT))
 from pysph_fortran.case import Case  # noqa: E402
 
 
-def shortened_case(path: Path, steps: int) -> Path:
-    """The case at ``path`` with ``n_steps`` set, written beside it (its relative file
-    references then still resolve) under a hidden name."""
+def shortened_case(path: Path, steps: int, folder: Path) -> Path:
+    """The case at ``path`` with ``n_steps`` set, written into ``folder``, which holds a copy
+    of the files beside the case (so its relative file references resolve)."""
     case = Case.from_file(path)
     case.run["n_steps"] = steps
-    out = path.parent / f".compare_{path.stem}.nml"
-    case.write(out)
-    return out
+    for other in path.parent.iterdir():
+        if other.is_file() and other.suffix not in (".nml", ".md", ".py", ".toml"):
+            shutil.copy2(other, folder / other.name)
+    return case.write(folder / path.name)
 
 
 def run(sphsim: str, case: Path, out: Path) -> tuple[int, float, str]:
@@ -97,12 +98,9 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for path in paths:
-            short = shortened_case(path, args.steps)
-            try:
-                ra = run(args.reference, short, tmp / "a.h5")
-                rb = run(args.candidate, short, tmp / "b.h5")
-            finally:
-                short.unlink()
+            short = shortened_case(path, args.steps, tmp)
+            ra = run(args.reference, short, tmp / "a.h5")
+            rb = run(args.candidate, short, tmp / "b.h5")
             record = {"reference_s": round(ra[1], 2), "candidate_s": round(rb[1], 2),
                       "exit": [ra[0], rb[0]]}
             if ra[0] != rb[0]:

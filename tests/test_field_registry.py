@@ -24,19 +24,14 @@ GRANULAR_STORED = {"x", "v", "rho", "p", "e", "h", "mass", "c", "stress", "plast
 def short(case_name, tmp_path, steps=3):
     case = Case.from_file(CASES / case_name)
     case.run["n_steps"] = steps
-    out = CASES / f".fields_{tmp_path.name}.nml"
-    case.write(out)
-    return out
+    return case.write(tmp_path / case_name)
 
 
 def test_frames_restart_record_and_api_share_the_field_list(tmp_path):
     case = short("column_collapse_2d.nml", tmp_path)
-    try:
-        run_sphsim(case, "-o", tmp_path / "c.h5", "-q", check=True)
-        with Simulation(case) as sim:
-            api_fields = set(sim.fields)
-    finally:
-        case.unlink()
+    run_sphsim(case, "-o", tmp_path / "c.h5", "-q", check=True)
+    with Simulation(case) as sim:
+        api_fields = set(sim.fields)
     with h5py.File(tmp_path / "c.h5") as f:
         frame = set(f["Step#0"])
         stored = set(f["restart/particles"])

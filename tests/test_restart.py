@@ -2,6 +2,7 @@
 results file and takes exactly the steps of a run that never stopped (every frame bitwise
 equal), through global searches, wall openings, particle removal and a killed process."""
 import os
+import shutil
 import sys
 from pathlib import Path
 import signal
@@ -123,20 +124,17 @@ def test_restart_through_an_opening_and_removal_is_bitwise_the_uninterrupted_run
 def test_restart_of_shipped_cases_is_bitwise(tmp_path, name, stop_at, steps):
     """The axisymmetric Taylor bar (von Mises rings, position code) and the total-Lagrangian
     plate (its reference state is part of the record)."""
+    # a copy of the cases folder, so the files a case names resolve beside it
+    folder = tmp_path / "cases"
+    shutil.copytree(CASES, folder, ignore=shutil.ignore_patterns("*.nml", "*.md", "*.py", "*.toml"))
     source = CASES / name
-    prefix = f".restart_{tmp_path.name}_"
 
     def make_case(path, n_steps=steps):
-        # beside the shipped case, so the files it names resolve
         case = Case.from_file(source)
         case.run["n_steps"] = n_steps
-        return case.write(source.parent / f"{prefix}{path.stem}.nml")
+        return case.write(folder / f"{path.stem}.nml")
 
-    try:
-        a, b = stopped_then_resumed(tmp_path, make_case, stop_at=stop_at)
-    finally:
-        for path in source.parent.glob(prefix + "*"):
-            path.unlink()
+    a, b = stopped_then_resumed(tmp_path, make_case, stop_at=stop_at)
     assert_same_frames(a, b)
 
 
