@@ -58,6 +58,7 @@ program sphsim
     call describe_parameters(output_unit, markdown)
     stop
   end if
+  call refuse_several_ranks()
   if (len(case_path) == 0) call usage_error('no case file given')
   if (len(restart_path) > 0) then
     if (len(out_path) > 0 .and. out_path /= restart_path) call usage_error('--restart continues writing ' // &
@@ -123,6 +124,27 @@ contains
       end if
     end do
   end subroutine run_with_progress
+
+  !> This build has no MPI: started by mpirun (or another MPI launcher) on several ranks, each
+  !> copy would run the whole case into the same results file. The launchers say how many
+  !> ranks there are in the environment (Open MPI: OMPI_COMM_WORLD_SIZE; MPICH and Intel MPI:
+  !> PMI_SIZE), so refuse before anything is written.
+  subroutine refuse_several_ranks()
+    character(len=*), parameter :: names(2) = [character(len=20) :: 'OMPI_COMM_WORLD_SIZE', 'PMI_SIZE']
+    character(len=32) :: text
+    integer :: k, length, status, ranks
+
+    do k = 1, size(names)
+      call get_environment_variable(trim(names(k)), text, length, status)
+      if (status /= 0 .or. length == 0) cycle
+      read (text, *, iostat=status) ranks
+      if (status /= 0 .or. ranks <= 1) cycle
+      write (error_unit, '(a)') 'sphsim: error: started on ' // trim(int_text(ranks)) // ' MPI ranks (' // &
+        trim(names(k)) // '), but this sphsim is a build without MPI: every rank would run the whole case ' // &
+        'into the same file. Run it once, without mpirun (OpenMP threads: OMP_NUM_THREADS).'
+      call exit_with(2)
+    end do
+  end subroutine refuse_several_ranks
 
   function get_argument(index) result(value)
     integer, intent(in) :: index
