@@ -62,9 +62,26 @@ def anchors(markdown):
     return found
 
 
+def tracked_paths():
+    """Every file git tracks and every folder holding one: a link must lead to something a
+    clone has, not to a file that exists only in this working tree (an ignored image)."""
+    try:
+        listing = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True,
+                                 text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout: no list of tracked files")
+    paths = set()
+    for name in filter(None, listing.split("\0")):
+        path = (REPO / name).resolve()
+        paths.add(path)
+        paths.update(path.parents)
+    return paths
+
+
 def test_documentation_links_resolve_inside_the_repository():
     pages = [REPO / "README.md", REPO / "cases" / "README.md", REPO / "bench" / "README.md",
              *sorted((REPO / "docs").glob("*.md"))]
+    tracked = tracked_paths()
     broken = []
     for page in pages:
         for target in LINK.findall(page.read_text()):
@@ -72,7 +89,7 @@ def test_documentation_links_resolve_inside_the_repository():
                 continue
             path, _, anchor = target.partition("#")
             resolved = (page.parent / path).resolve() if path else page
-            if not resolved.exists() or REPO.resolve() not in (resolved, *resolved.parents):
+            if resolved not in tracked or REPO.resolve() not in (resolved, *resolved.parents):
                 broken.append(f"{page.relative_to(REPO)}: {target}")
             elif anchor and resolved.suffix == ".md" and anchor not in anchors(resolved.read_text()):
                 broken.append(f"{page.relative_to(REPO)}: {target} (no such heading)")
