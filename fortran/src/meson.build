@@ -35,6 +35,7 @@ srcs += files(
   'materials/krieg.f90',
   'materials/drucker_prager.f90',
   'materials/material_models.f90',
+  'forces/linalg.f90',
   'forces/forces.f90',
   'forces/total_lagrangian.f90',
   'integrate/leapfrog.f90',

@@ -21,11 +21,12 @@ module forces
   use mirror_walls, only: wall_pairs_t, mirror_vector, mirror_tensor, x_image
   use kernel, only: kernel_w
   use stress_tensor, only: to_matrix, principal_axes
+  use linalg, only: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert
   implicit none
   private
   public :: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, plain_pairs, &
     limited_midpoint_approach, reconstructed_viscosity
-  public :: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert, monaghan_viscosity
+  public :: monaghan_viscosity
 
 contains
 
@@ -815,39 +816,6 @@ contains
     if (continuity) divergence = divergence + sum_divergence
   end subroutine add_plain_gradient
 
-  !> Terms of the quadratic polynomial basis: the dim linear ones, then the quadratic ones.
-  pure integer function basis_size(dim)
-    integer, intent(in) :: dim
-    basis_size = dim + dim * (dim + 1) / 2
-  end function basis_size
-
-  !> P(d) = (d, d_1^2/2, ..., d_1 d_2, ...) for an offset d already divided by h_i.
-  pure function quadratic_basis(d, dim) result(basis)
-    integer, intent(in) :: dim
-    real(dp), intent(in) :: d(dim)
-    real(dp) :: basis(basis_size(dim))
-
-    select case (dim)
-    case (1)
-      basis = [d(1), 0.5_dp * d(1)**2]
-    case (2)
-      basis = [d(1), d(2), 0.5_dp * d(1)**2, d(1) * d(2), 0.5_dp * d(2)**2]
-    case default
-      basis = [d(1), d(2), d(3), 0.5_dp * d(1)**2, 0.5_dp * d(2)**2, 0.5_dp * d(3)**2, d(1) * d(2), &
-        d(2) * d(3), d(3) * d(1)]
-    end select
-  end function quadratic_basis
-
-  !> g = B P(d) W: the quadratic least-squares gradient weight of one neighbour (B already
-  !> carries the 1/h_i of the scaled offsets).
-  pure function quadratic_gradient(b, d, w, dim) result(g)
-    integer, intent(in) :: dim
-    real(dp), intent(in) :: b(:, :), d(dim), w
-    real(dp) :: g(dim)
-
-    g = matmul(b, quadratic_basis(d, dim)) * w
-  end function quadratic_gradient
-
   !> The corrected kernel gradient g_ij of particle i towards a neighbour at offset d = x_j - x_i,
   !> from the matrices velocity_gradient kept; gw = grad_i W_ij, w = W_ij.
   pure function corrected_gradient(p, i, d, w, gw, dim) result(g)
@@ -866,20 +834,6 @@ contains
     end select
   end function corrected_gradient
 
-  !> m += weight P P^T (the least-squares moment matrix).
-  pure subroutine add_outer(m, basis, weight, nb)
-    real(dp), intent(inout) :: m(9, 9)
-    integer, intent(in) :: nb
-    real(dp), intent(in) :: basis(nb), weight
-    integer :: a, c
-
-    do c = 1, nb
-      do a = 1, nb
-        m(a, c) = m(a, c) + weight * basis(a) * basis(c)
-      end do
-    end do
-  end subroutine add_outer
-
   !> t^ab += weight u^a g^b.
   pure subroutine add_dyad(t, weight, u, g, dim)
     real(dp), intent(inout) :: t(3, 3)
@@ -893,83 +847,6 @@ contains
       end do
     end do
   end subroutine add_dyad
-
-  !> In-place inverse of the leading n x n block by Gauss-Jordan elimination with partial
-  !> pivoting; not invertible when a pivot falls below 1e-10 of the largest diagonal entry.
-  pure subroutine invert_general(m, n, invertible)
-    real(dp), intent(inout) :: m(9, 9)
-    integer, intent(in) :: n
-    logical, intent(out) :: invertible
-    real(dp) :: a(9, 18), row(18), tolerance, factor
-    integer :: col, r, pivot
-
-    a = 0.0_dp
-    a(1:n, 1:n) = m(1:n, 1:n)
-    do r = 1, n
-      a(r, n + r) = 1.0_dp
-    end do
-    tolerance = 1.0e-10_dp * maxval([(abs(m(r, r)), r = 1, n)])
-    invertible = tolerance > 0.0_dp
-    if (.not. invertible) return
-    do col = 1, n
-      pivot = col - 1 + maxloc(abs(a(col:n, col)), dim=1)
-      if (abs(a(pivot, col)) <= tolerance) then
-        invertible = .false.
-        return
-      end if
-      if (pivot /= col) then
-        row(1:2 * n) = a(col, 1:2 * n)
-        a(col, 1:2 * n) = a(pivot, 1:2 * n)
-        a(pivot, 1:2 * n) = row(1:2 * n)
-      end if
-      a(col, 1:2 * n) = a(col, 1:2 * n) / a(col, col)
-      do r = 1, n
-        if (r == col) cycle
-        factor = a(r, col)
-        if (factor /= 0.0_dp) a(r, 1:2 * n) = a(r, 1:2 * n) - factor * a(col, 1:2 * n)
-      end do
-    end do
-    m(1:n, 1:n) = a(1:n, n + 1:2 * n)
-  end subroutine invert_general
-
-  !> Inverse of the leading dim x dim block; not invertible when nearly singular (a particle
-  !> with too few neighbours keeps its uncorrected gradient).
-  pure subroutine invert(m, dim, inverse, invertible)
-    real(dp), intent(in) :: m(3, 3)
-    integer, intent(in) :: dim
-    real(dp), intent(out) :: inverse(3, 3)
-    logical, intent(out) :: invertible
-    real(dp) :: det, scale
-
-    inverse = 0.0_dp
-    scale = maxval(abs(m(1:dim, 1:dim)))**dim
-    select case (dim)
-    case (1)
-      det = m(1, 1)
-      invertible = abs(det) > 1.0e-3_dp * scale
-      if (invertible) inverse(1, 1) = 1.0_dp / det
-    case (2)
-      det = m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)
-      invertible = abs(det) > 1.0e-3_dp * scale
-      if (invertible) inverse(1:2, 1:2) = reshape([m(2, 2), -m(2, 1), -m(1, 2), m(1, 1)], [2, 2]) / det
-    case default
-      det = m(1, 1) * (m(2, 2) * m(3, 3) - m(2, 3) * m(3, 2)) - m(1, 2) * (m(2, 1) * m(3, 3) - m(2, 3) * m(3, 1)) &
-        + m(1, 3) * (m(2, 1) * m(3, 2) - m(2, 2) * m(3, 1))
-      invertible = abs(det) > 1.0e-3_dp * scale
-      if (invertible) then
-        inverse(1, 1) = m(2, 2) * m(3, 3) - m(2, 3) * m(3, 2)
-        inverse(1, 2) = m(1, 3) * m(3, 2) - m(1, 2) * m(3, 3)
-        inverse(1, 3) = m(1, 2) * m(2, 3) - m(1, 3) * m(2, 2)
-        inverse(2, 1) = m(2, 3) * m(3, 1) - m(2, 1) * m(3, 3)
-        inverse(2, 2) = m(1, 1) * m(3, 3) - m(1, 3) * m(3, 1)
-        inverse(2, 3) = m(1, 3) * m(2, 1) - m(1, 1) * m(2, 3)
-        inverse(3, 1) = m(2, 1) * m(3, 2) - m(2, 2) * m(3, 1)
-        inverse(3, 2) = m(1, 2) * m(3, 1) - m(1, 1) * m(3, 2)
-        inverse(3, 3) = m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)
-        inverse = inverse / det
-      end if
-    end select
-  end subroutine invert
 
   !> Artificial stress R_i (Monaghan 2000; Gray et al. 2001): in the principal frame of the
   !> total stress, R^a'a' = -epsilon sigma^a'a' / rho^2 where sigma^a'a' > 0 (tension), else 0,

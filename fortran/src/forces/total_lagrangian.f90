@@ -23,8 +23,8 @@ module total_lagrangian
   use pair_list, only: pair_list_t
   use particles, only: particles_t
   use stress_tensor, only: to_voigt
-  use forces, only: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert, &
-    monaghan_viscosity
+  use forces, only: monaghan_viscosity
+  use linalg, only: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert
   implicit none
   private
   public :: reference_state_t, reference_init, reference_rates
