@@ -35,9 +35,14 @@ def test_paraview_reads_velocity_vectors_and_stress_tensors(tmp_path, dim):
     with pf.Results(out) as results:
         last = results.frame(-1)
     picture = tmp_path / "block.png"
-    result = subprocess.run([*pvbatch_command(), str(REPO / "examples" / "paraview" / "render.py"),
-                             str(out.with_suffix(".xmf")), str(picture)],
-                            capture_output=True, text=True, timeout=300)
+    for attempt in range(3):
+        result = subprocess.run([*pvbatch_command(), str(REPO / "examples" / "paraview" / "render.py"),
+                                 str(out.with_suffix(".xmf")), str(picture)],
+                                capture_output=True, text=True, timeout=300)
+        # two xvfb-run -a started at once can pick the same display; the loser gets no X
+        # connection and aborts before reading anything: try again on a fresh display
+        if "bad X server connection" not in result.stderr:
+            break
     assert result.returncode == 0, result.stdout + result.stderr
     line = next(line for line in result.stdout.splitlines() if line.startswith("ARRAYS "))
     arrays = json.loads(line[len("ARRAYS "):])["arrays"]
