@@ -27,6 +27,12 @@ deps = [dependency('hdf5', language: 'fortran')]
 if get_option('openmp')
   deps += dependency('openmp', language: 'fortran')
 endif
+# MPI for runs across machines (-Dmpi=enabled|disabled|auto). Found through the compiler
+# wrapper (mpifort --showme): Debian's pkg-config files for MPI do not lead to mpi_f08.mod.
+mpi_dep = dependency('mpi', language: 'fortran', method: 'config-tool', required: get_option('mpi'))
+if mpi_dep.found()
+  deps += mpi_dep
+endif
 
 srcs = []
 subdir('fortran/src')

@@ -2,6 +2,8 @@
 !>   sphsim CASE.nml [-o OUT.h5] [--quiet]
 !>   sphsim CASE.nml --restart OUT.h5 [--quiet]
 !>   sphsim --describe [--markdown]
+!>   sphsim --version
+!>   mpirun -np N sphsim CASE.nml [-o OUT.h5]   (a build with MPI: -Dmpi=enabled)
 !> Exit status: 0 done, 1 usage, 2 bad case input, 3 the run failed, 4 results could not be written.
 program sphsim
   use, intrinsic :: iso_fortran_env, only: output_unit, error_unit
@@ -9,11 +11,13 @@ program sphsim
   use errors, only: error_t
   use parameters, only: describe_parameters
   use simulation, only: simulation_t, simulation_init, simulation_restart, simulation_advance, simulation_finish, &
-    simulation_is_finished
+    simulation_is_finished, simulation_particle_count
+  use comm, only: comm_init, comm_finalize, comm_rank, comm_size, comm_built_with_mpi, comm_library
+  use version, only: code_version
   implicit none
 
   character(len=:), allocatable :: case_path, out_path, restart_path, argument
-  logical :: quiet, describe, markdown
+  logical :: quiet, describe, markdown, root
   integer :: k, n_args
   type(simulation_t), allocatable :: sim
   type(error_t), allocatable :: error, finish_error
@@ -31,6 +35,13 @@ program sphsim
     select case (argument)
     case ('-h', '--help')
       call usage(output_unit)
+      stop
+    case ('--version')
+      if (comm_built_with_mpi()) then
+        write (output_unit, '(a)') 'sphsim (' // code_version // ')' // ' (MPI: ' // comm_library() // ')'
+      else
+        write (output_unit, '(a)') 'sphsim (' // code_version // ')' // ' (no MPI)'
+      end if
       stop
     case ('-q', '--quiet')
       quiet = .true.
@@ -58,7 +69,10 @@ program sphsim
     call describe_parameters(output_unit, markdown)
     stop
   end if
-  call refuse_several_ranks()
+  if (.not. comm_built_with_mpi()) call refuse_several_ranks()
+  call comm_init()
+  root = comm_rank() == 0
+  quiet = quiet .or. .not. root
   if (len(case_path) == 0) call usage_error('no case file given')
   if (len(restart_path) > 0) then
     if (len(out_path) > 0 .and. out_path /= restart_path) call usage_error('--restart continues writing ' // &
@@ -76,25 +90,36 @@ program sphsim
   if (.not. allocated(error)) then
     if (.not. quiet .and. len(restart_path) > 0) then
       write (output_unit, '(a,i0,a,es11.4,a)') 'sphsim: ' // case_path // ' continues ' // out_path // &
-        ' from step ', sim%step, ', t = ', sim%time, ', ' // trim(int_text(sim%p%n)) // ' particles'
+        ' from step ', sim%step, ', t = ', sim%time, ', ' // trim(int_text(simulation_particle_count(sim))) // &
+        ' particles'
     else if (.not. quiet) then
       write (output_unit, '(a)') 'sphsim: ' // case_path // ' -> ' // out_path // ', ' // &
-        trim(int_text(sim%p%n)) // ' particles'
+        trim(int_text(simulation_particle_count(sim))) // ' particles' // trim(rank_text())
     end if
     call run_with_progress(sim, quiet, error)
   end if
   call simulation_finish(sim, finish_error)
   if (.not. allocated(error) .and. allocated(finish_error)) call move_alloc(finish_error, error)
   if (allocated(error)) then
-    write (error_unit, '(a)') 'sphsim: error: ' // error%message
-    if (sim%step > 0 .or. sim%output%frames > 0) write (error_unit, '(a)') 'sphsim: results so far are in ' // &
-      out_path
+    ! every rank holds the same error (simulation: agree); the first rank reports it
+    if (root) then
+      write (error_unit, '(a)') 'sphsim: error: ' // error%message
+      if (sim%step > 0 .or. sim%output%frames > 0) write (error_unit, '(a)') 'sphsim: results so far are in ' // &
+        out_path
+    end if
     call exit_with(error%status)
   end if
   if (.not. quiet) write (output_unit, '(a,i0,a,es10.3,a)') 'sphsim: done, ', sim%step, ' steps to t = ', &
     sim%time, ', results in ' // out_path
+  call comm_finalize()
 
 contains
+
+  function rank_text() result(text)
+    character(len=:), allocatable :: text
+    text = ''
+    if (comm_size() > 1) text = ' on ' // trim(int_text(comm_size())) // ' MPI ranks'
+  end function rank_text
 
   !> Step through the run, printing step, time, dt and ETA every progress_interval wall seconds.
   subroutine run_with_progress(sim, quiet, error)
@@ -119,7 +144,8 @@ contains
         eta = 0.0_dp
         if (fraction > 0.0_dp) eta = elapsed * (1.0_dp - fraction) / fraction
         write (output_unit, '(a,i0,a,es11.4,a,es10.3,a,i0,a,f5.1,a,f0.1,a)') 'step ', sim%step, '  t = ', &
-          sim%time, '  dt = ', sim%dt, '  particles ', sim%p%n, '  ', 100.0_dp * fraction, '%  ETA ', eta, ' s'
+          sim%time, '  dt = ', sim%dt, '  particles ', simulation_particle_count(sim), '  ', 100.0_dp * fraction, &
+          '%  ETA ', eta, ' s'
         flush (output_unit)
       end if
     end do
@@ -179,6 +205,8 @@ contains
     write (unit, '(a)') 'usage: sphsim CASE.nml [-o OUT.h5] [--quiet]'
     write (unit, '(a)') '       sphsim CASE.nml --restart OUT.h5 [--quiet]'
     write (unit, '(a)') '       sphsim --describe [--markdown]'
+    write (unit, '(a)') '       sphsim --version'
+    write (unit, '(a)') '       mpirun -np N sphsim CASE.nml [-o OUT.h5]   (a build with MPI)'
     write (unit, '(a)') ''
     write (unit, '(a)') 'Runs an SPH case file and writes HDF5 results (H5Part layout).'
     write (unit, '(a)') '  -o, --output FILE  results file (default: CASE.h5 in the current directory)'
@@ -187,6 +215,7 @@ contains
     write (unit, '(a)') '  -q, --quiet        no progress lines'
     write (unit, '(a)') '  --describe         print every case parameter: unit, default, allowed values'
     write (unit, '(a)') '  --markdown         with --describe: as the Markdown of cases/README.md'
+    write (unit, '(a)') '  --version          the version, and the MPI library of a build with MPI'
     write (unit, '(a)') 'Exit status: 0 done, 1 usage, 2 bad case, 3 run failed, 4 results not written.'
   end subroutine usage
 
@@ -199,6 +228,7 @@ contains
 
   subroutine exit_with(code)
     integer, intent(in) :: code
+    call comm_finalize()
     select case (code)
     case (1)
       stop 1, quiet=.true.

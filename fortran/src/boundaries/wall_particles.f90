@@ -199,11 +199,13 @@ contains
   !> per dimension, for a particle in a concave corner: pushed back onto the floor, it is level
   !> with the edge of the side wall's lowest cell and only then seen to be inside that wall
   !> (with one pass, a particle in a die's floor corner slid 1 mm under the side wall).
-  subroutine keep_out_of_walls(pairs, p, moved)
+  subroutine keep_out_of_walls(pairs, p, moved, counted)
     type(pair_list_t), intent(in) :: pairs
     type(particles_t), intent(inout) :: p
     integer, intent(out) :: moved   !< particles put back in this call
-    integer :: i, w, k, dim, worst, pass
+    !> the places counted in `moved` (all by default; an MPI rank counts its own particles)
+    integer, intent(in), optional :: counted(2)
+    integer :: i, w, k, dim, worst, pass, count_range(2)
     real(dp) :: offset(3), n(3), depth, deepest, lateral, approach
     ! round-off allowance on the cell's half-width (the lateral offset is a difference of squares):
     ! a particle just put back onto a floor is level with the side wall's cell edge to round-off
@@ -212,7 +214,9 @@ contains
     moved = 0
     if (.not. p%has_walls) return
     dim = p%dim
-    !$omp parallel do default(none) shared(pairs, p, dim) private(i, w, k, worst, offset, n, depth, deepest, &
+    count_range = [1, p%n]
+    if (present(counted)) count_range = counted
+    !$omp parallel do default(none) shared(pairs, p, dim, count_range) private(i, w, k, worst, offset, n, depth, deepest, &
     !$omp lateral, approach, pass) reduction(+:moved) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_real) cycle
@@ -232,7 +236,7 @@ contains
           worst = w
         end do
         if (worst == 0) exit
-        if (pass == 1) moved = moved + 1
+        if (pass == 1 .and. i >= count_range(1) .and. i <= count_range(2)) moved = moved + 1
         n = wall_pair_normal(p, i, worst)
         p%x(1:dim, i) = p%x(1:dim, i) + deepest * n(1:dim)
         approach = dot_product(p%v(1:dim, i) - p%v(1:dim, worst), n(1:dim))

@@ -37,10 +37,16 @@ module h5part_writer
     integer :: threads = 1
     real(dp) :: phase_seconds(7) = 0.0_dp   !< wall-clock time of search, density, forces, update, output, total, stress
     integer :: counters(4) = 0     !< global searches, insertion sorts, radix sorts, wall returns
+    integer :: ranks = 1           !< MPI ranks
+    !> per rank of an MPI run (ranks, 4): owned particles, halo particles, seconds of halo
+    !> exchange, seconds of global searches (sort, migration, halo build)
+    real(dp), allocatable :: rank_load(:, :)
   end type run_record_t
 
   character(len=*), parameter :: counter_names(4) = [character(len=24) :: 'search_global', &
     'search_insertion_sorts', 'search_radix_sorts', 'wall_returns']
+  character(len=*), parameter :: rank_load_names(4) = [character(len=24) :: 'rank_particles', 'rank_halo', &
+    'rank_exchange_seconds', 'rank_migration_seconds']
   character(len=*), parameter :: phase_names(7) = [character(len=12) :: 'wall_search', 'wall_density', &
     'wall_forces', 'wall_update', 'wall_output', 'wall_total', 'wall_stress']
 
@@ -230,6 +236,13 @@ contains
     if (status == 0) call write_real_attribute(file%run_id, 'time', [record%time], status)
     if (status == 0) call write_integer_attribute(file%run_id, 'frames', file%frames, status)
     if (status == 0) call write_integer_attribute(file%run_id, 'threads', record%threads, status)
+    if (status == 0) call write_integer_attribute(file%run_id, 'ranks', record%ranks, status)
+    if (allocated(record%rank_load)) then
+      do k = 1, size(rank_load_names)
+        if (status == 0) call write_real_attribute(file%run_id, trim(rank_load_names(k)), record%rank_load(:, k), &
+          status)
+      end do
+    end if
     do k = 1, size(phase_names)
       if (status == 0) call write_real_attribute(file%run_id, trim(phase_names(k)), [record%phase_seconds(k)], status)
     end do

@@ -14,6 +14,7 @@ module neighbour_search
   private
   public :: search_state_t, search_settings_t, search_prepare, search_pairs, compare_with_direct, sorted, box_side
   public :: search_direct, search_cell_list, search_position_code
+  public :: check_global_search, fastest, interval_for_speed
 
   integer, parameter :: search_direct = 1, search_cell_list = 2, search_position_code = 3
 
@@ -55,20 +56,14 @@ contains
     integer, allocatable, intent(inout) :: order(:)
     logical, intent(out) :: reorder
     integer :: n, used
-    real(dp) :: h_max, kappa
+    real(dp) :: h_max
+    logical :: due
 
     reorder = .false.
     if (settings%method /= search_position_code) return
     n = size(x, 2)
-    state%steps_since = state%steps_since + 1
-    if (state%valid) then
-      if (size(state%h_at_search) /= n) state%valid = .false.
-    end if
-    if (state%valid) then
-      kappa = kernel_support(settings%kernel)
-      if (state%steps_since < state%steps_allowed .and. &
-          2.0_dp * max_drift(state, x, h, kappa) < state%skin) return
-    end if
+    call check_global_search(state, settings, x, h, due)
+    if (.not. due) return
 
     ! Global search: codes, sort, new order.
     h_max = 0.0_dp
@@ -93,6 +88,24 @@ contains
     state%valid = .false.          ! candidates are built by search_pairs on the new order
     reorder = .true.
   end subroutine search_prepare
+
+  !> Count a step and say whether a global search is due: the candidates are gone (first step,
+  !> removal), the skin may be closed (max_drift), or the thesis's interval has passed. An MPI
+  !> run searches on every rank when any rank finds one due.
+  subroutine check_global_search(state, settings, x, h, due)
+    type(search_state_t), intent(inout) :: state
+    type(search_settings_t), intent(in) :: settings
+    real(dp), intent(in) :: x(:, :), h(:)
+    logical, intent(out) :: due
+
+    state%steps_since = state%steps_since + 1
+    if (state%valid) then
+      if (size(state%h_at_search) /= size(x, 2)) state%valid = .false.
+    end if
+    due = .true.
+    if (state%valid) due = .not. (state%steps_since < state%steps_allowed .and. &
+      2.0_dp * max_drift(state, x, h, kernel_support(settings%kernel)) < state%skin)
+  end subroutine check_global_search
 
   !> The pair list of the current positions, with kernel values and gradients (unless
   !> `kernel_values` is false: benchmarks time the search alone). With `w_needed` false the
@@ -178,19 +191,32 @@ contains
   !> moving toward each other. The drift check above keeps the search exact whatever this says.
   integer function interval_estimate(skin, v, dt) result(steps)
     real(dp), intent(in) :: skin, v(:, :), dt
-    real(dp) :: v_max, estimate
+
+    steps = interval_for_speed(skin, fastest(v), dt)
+  end function interval_estimate
+
+  !> The largest speed |v_i|.
+  real(dp) function fastest(v) result(v_max)
+    real(dp), intent(in) :: v(:, :)
     integer :: i
 
     v_max = 0.0_dp
     do i = 1, size(v, 2)
       v_max = max(v_max, sqrt(sum(v(:, i)**2)))
     end do
+  end function fastest
+
+  !> Eq. 20 for the fastest speed v_max (the largest over every rank in an MPI run).
+  integer function interval_for_speed(skin, v_max, dt) result(steps)
+    real(dp), intent(in) :: skin, v_max, dt
+    real(dp) :: estimate
+
     steps = huge(1)
     if (v_max > 0.0_dp .and. dt > 0.0_dp) then
       estimate = skin / (2.0_dp * v_max * dt)
       if (estimate < real(huge(1), dp)) steps = max(int(estimate), 1)
     end if
-  end function interval_estimate
+  end function interval_for_speed
 
   !> '' when `pairs` holds exactly the pair set of direct search, else the first difference
   !> (in particle ids). Used by the case option search_check.

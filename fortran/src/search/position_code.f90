@@ -20,6 +20,7 @@ module position_code
   implicit none
   private
   public :: code_grid_t, thread_buffer_t, local_scratch_t, compute_codes, sort_codes, build_candidates, candidates_to_pairs
+  public :: make_grid, codes_on_grid, code_boxes
   public :: sort_auto, sort_insertion, sort_radix
 
   integer, parameter :: sort_auto = 1, sort_insertion = 2, sort_radix = 3
@@ -77,19 +78,33 @@ contains
     real(dp), intent(in) :: x(:, :), box
     type(code_grid_t), intent(out) :: grid
     integer(i8), intent(out) :: codes(:)
-    integer :: i, d, dim
-    real(dp) :: upper(3), side
-    integer(i8) :: b(3)
+    integer :: dim
+    real(dp) :: lower(3), upper(3)
 
     dim = size(x, 1)
-    grid%dim = dim
-    grid%origin = 0.0_dp
+    lower = 0.0_dp
     upper = 0.0_dp
     if (size(x, 2) > 0) then
-      grid%origin(1:dim) = minval(x, dim=2)
+      lower(1:dim) = minval(x, dim=2)
       upper(1:dim) = maxval(x, dim=2)
     end if
-    ! A domain wider than 2^21 boxes gets bigger boxes: still exact, only more candidates.
+    grid = make_grid(lower, upper, box, dim)
+    call codes_on_grid(x, grid, codes)
+  end subroutine compute_codes
+
+  !> The box grid over [lower, upper] with boxes of side `box` (larger where the domain would
+  !> need more than 2^21 boxes an axis: still exact, only more candidates). An MPI run builds it
+  !> from the global bounding box, so that every rank codes its particles alike.
+  pure function make_grid(lower, upper, box, dim) result(grid)
+    real(dp), intent(in) :: lower(3), upper(3), box
+    integer, intent(in) :: dim
+    type(code_grid_t) :: grid
+    integer :: d
+    real(dp) :: side
+
+    grid%dim = dim
+    grid%origin = 0.0_dp
+    grid%origin(1:dim) = lower(1:dim)
     side = box
     do d = 1, dim
       side = max(side, (upper(d) - grid%origin(d)) / real(axis_span - 2, dp))
@@ -100,6 +115,17 @@ contains
     do d = 1, dim
       grid%boxes(d) = int((upper(d) - grid%origin(d)) / side, i8) + 1
     end do
+  end function make_grid
+
+  !> The position code of every particle on `grid`.
+  subroutine codes_on_grid(x, grid, codes)
+    real(dp), intent(in) :: x(:, :)
+    type(code_grid_t), intent(in) :: grid
+    integer(i8), intent(out) :: codes(:)
+    integer :: i, dim
+    integer(i8) :: b(3)
+
+    dim = size(x, 1)
     !$omp parallel do default(none) shared(x, grid, codes, dim) private(i, b) schedule(static) if(size(x, 2) >= parallel_light)
     do i = 1, size(x, 2)
       b = 0
@@ -107,7 +133,17 @@ contains
       codes(i) = b(1) + axis_span * (b(2) + axis_span * b(3))
     end do
     !$omp end parallel do
-  end subroutine compute_codes
+  end subroutine codes_on_grid
+
+  !> The box indices (x, y, z; from 0) packed in a position code.
+  pure function code_boxes(code) result(b)
+    integer(i8), intent(in) :: code
+    integer(i8) :: b(3)
+
+    b(1) = iand(code, axis_span - 1_i8)
+    b(2) = iand(shiftr(code, axis_bits), axis_span - 1_i8)
+    b(3) = shiftr(code, 2 * axis_bits)
+  end function code_boxes
 
   pure function box_index(position, grid) result(b)
     real(dp), intent(in) :: position(:)

@@ -15,7 +15,11 @@ module simulation
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
   use particle_setup, only: create_particles
   use pair_list, only: pair_list_t
-  use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct
+  use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct, &
+    check_global_search, search_position_code
+  use comm, only: comm_active, comm_rank, comm_size, comm_min, comm_max, comm_sum, comm_any, comm_bcast_text, &
+    comm_allgather
+  use domain, only: domain_t, domain_start, domain_global_search, domain_refresh, domain_gather, domain_after_keep
   use density, only: summation_density, continuity_rate, shepard_density
   use material_models, only: update_material_state, stress_rates, return_mapping
   use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, &
@@ -33,7 +37,7 @@ module simulation
   implicit none
   private
   public :: simulation_t, simulation_init, simulation_restart, simulation_advance, simulation_finish, simulation_field
-  public :: simulation_synchronise, simulation_is_finished, field_names
+  public :: simulation_synchronise, simulation_is_finished, field_names, simulation_particle_count
 
   !> Reads one component of a field (simulation_field).
   type, extends(field_visitor_t) :: component_reader_t
@@ -56,6 +60,12 @@ module simulation
     type(search_state_t) :: search
     type(wall_pairs_t) :: wall_pairs
     type(reference_state_t) :: reference   !< formulation = 'total_lagrangian'
+    !> an MPI run on several ranks: this rank's share of the particles and its halo
+    logical :: distributed = .false.
+    type(domain_t) :: domain
+    integer :: n_total = 0             !< particles on all ranks
+    logical :: writes = .false.        !< frames are written (by rank 0 of an MPI run)
+    real(dp), allocatable :: rank_load(:, :)   !< run_record_t: per-rank load at the last frame
     integer, allocatable :: order(:)   !< new particle order from the last global search
     type(h5part_file_t) :: output
     logical :: has_output = .false.
@@ -90,13 +100,22 @@ contains
     if (allocated(error)) return
     call create_particles(sim%case, sim%p, error)
     if (allocated(error)) return
+    sim%n_total = sim%p%n
+    sim%distributed = comm_active()
+    if (sim%distributed) then
+      call check_distributable(sim%case, sim%n_total, error)
+      if (allocated(error)) return
+      call domain_start(sim%domain, sim%p)
+    end if
     call start_leapfrog(sim%p)
     sim%ready = .true.
     sim%failure = ''
     if (len_trim(out_path) > 0) then
-      call h5part_create(sim%output, trim(out_path), sim%case, error)
+      sim%writes = .true.
+      if (comm_rank() == 0) call h5part_create(sim%output, trim(out_path), sim%case, error)
+      call agree(error)
       if (allocated(error)) return
-      sim%has_output = .true.
+      sim%has_output = comm_rank() == 0
     end if
     call simulation_synchronise(sim, error)
     if (allocated(error)) then
@@ -108,7 +127,7 @@ contains
       call check_fixed_step(sim, error)
       if (allocated(error)) return
     else
-      sim%dt_floor = 1.0e-6_dp * cfl_time_step(sim%p, sim%case%run%cfl)
+      sim%dt_floor = 1.0e-6_dp * comm_min(cfl_time_step(sim%p, sim%case%run%cfl))
     end if
     if (sim%case%run%dt_min > 0.0_dp) sim%dt_floor = sim%case%run%dt_min
     call write_frame(sim, error)
@@ -127,6 +146,11 @@ contains
     sim%clock_start = clock()
     call read_case(case_path, sim%case, error)
     if (allocated(error)) return
+    if (comm_active()) then
+      call fatal_error(error, status_case_error, case_path // ': a restart runs on one rank (the restart ' // &
+        'record holds one rank''s search state); continue it without mpirun')
+      return
+    end if
     if (sim%case%sph%formulation == formulation_total_lagrangian .and. &
         (sim%case%sph%xsph_epsilon > 0.0_dp .or. size(sim%case%walls) > 0)) then
       call fatal_error(error, status_case_error, case_path // ': a total-Lagrangian run with XSPH or mirror ' // &
@@ -143,6 +167,8 @@ contains
       return
     end if
     sim%has_output = .true.
+    sim%writes = .true.
+    sim%n_total = sim%p%n
     sim%time = scalars%time
     sim%dt = scalars%dt
     sim%dt_previous = scalars%dt_previous
@@ -175,7 +201,7 @@ contains
     real(dp) :: limit
 
     if (sim%case%run%allow_unstable) return
-    limit = cfl_time_step(sim%p, 1.0_dp)
+    limit = comm_min(cfl_time_step(sim%p, 1.0_dp))
     if (sim%case%run%dt > limit) then
       call fatal_error(error, status_case_error, sim%case%path // ': &run: dt = ' // to_text(sim%case%run%dt) // &
         ' exceeds the stable limit ' // to_text(limit) // ' s (min h/(c + |v|), or sqrt(h/|a|), at t = 0); ' // &
@@ -186,11 +212,18 @@ contains
   !> The pair list of the current positions; a global search may reorder the particles.
   subroutine find_neighbours(sim)
     type(simulation_t), intent(inout) :: sim
-    logical :: reorder
+    logical :: reorder, due
 
-    call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
-      sim%order, reorder)
-    if (reorder) call reorder_particles(sim%p, sim%order)
+    if (sim%distributed) then
+      ! every rank searches when one must: the ranges of the global order are cut again
+      call check_global_search(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, due)
+      if (comm_any(due)) call domain_global_search(sim%domain, sim%search, sim%case%sph%search, sim%p, &
+        sim%dt_previous)
+    else
+      call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
+        sim%order, reorder)
+      if (reorder) call reorder_particles(sim%p, sim%order)
+    end if
     call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs, &
       w_needed=kernel_values_needed(sim))
   end subroutine find_neighbours
@@ -282,9 +315,11 @@ contains
       ! solids get the rate from the velocity-gradient pass below
       if (.not. sim%p%strength) call continuity_rate(sim%pairs, sim%wall_pairs, sim%p)
     end select
+    call refresh_halo(sim)
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
     call update_wall_state(sim%pairs, sim%case%run%gravity, sim%p)
+    if (sim%p%has_walls) call refresh_halo(sim)
     ! Solids on plain pairs (plain_pairs: Cartesian, no correction, no wall particles) sum the
     ! velocity gradient in the momentum sweep over the pairs, which reads the same pair data: the
     ! stress it uses is that of t_n either way (the rates change it only in the kick). The forces
@@ -293,8 +328,11 @@ contains
     fused = sim%p%strength .and. plain_pairs(sim%p) .and. .not. reconstructed_viscosity(sim%case%sph, sim%p)
     if (sim%p%strength) then
       if (sim%p%artificial_stress) call compute_artificial_stress(sim%p, sim%case%sph%artificial_stress)
-      if (.not. fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
-        continuity=continuity, pair_sums_done=.false., p=sim%p)
+      if (.not. fused) then
+        call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
+          continuity=continuity, pair_sums_done=.false., p=sim%p)
+        call refresh_halo(sim)
+      end if
     end if
     call add_time(sim, phase_stress, t0)
     call momentum_and_energy(sim%pairs, sim%wall_pairs, sim%case%sph, sim%case%sph%kernel, &
@@ -303,14 +341,14 @@ contains
     if (fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
       continuity=continuity, pair_sums_done=.true., p=sim%p)
     if (sim%p%strength) call stress_rates(sim%case%materials, sim%p)
+    call refresh_halo(sim)
     call add_time(sim, phase_stress, t0)
     end if
     report = find_non_finite(sim%p)
-    if (len(report) > 0) then
-      call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
-        to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
-      return
-    end if
+    if (len(report) > 0) call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
+      to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
+    call agree(error)
+    if (allocated(error)) return
     sim%synchronised = .true.
   end subroutine simulation_synchronise
 
@@ -329,7 +367,7 @@ contains
     if (sim%case%run%dt > 0.0_dp) then
       dt = sim%case%run%dt
     else
-      dt = cfl_time_step(sim%p, sim%case%run%cfl)
+      dt = comm_min(cfl_time_step(sim%p, sim%case%run%cfl))
       if (dt >= huge(1.0_dp)) then
         call fatal_error(error, status_run_failure, 'the CFL time step is unbounded at step ' // &
           to_text(sim%step) // ': no particle has a sound speed, velocity or acceleration; set &run dt')
@@ -357,19 +395,25 @@ contains
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, kicked=.true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
       call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
+      call refresh_halo(sim)
       call drift(sim%p, dt, use_x_dot=.true.)
     else
       call drift(sim%p, dt, use_x_dot=.false.)
     end if
     report = find_runaway(sim%p, dt, sim%case%sph%xsph_epsilon > 0.0_dp)
-    if (len(report) > 0) then
-      call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
-        to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
-      return
-    end if
+    if (len(report) > 0) call fatal_error(error, status_run_failure, 'non-finite or invalid value at step ' // &
+      to_text(sim%step) // ', time ' // to_text(sim%time) // ': ' // report)
+    call agree(error)
+    if (allocated(error)) return
     if (size(sim%case%walls) > 0) call reflect_escapers(sim%case%walls, sim%p%x, sim%p%v, sim%p%v_half)
     if (sim%p%has_walls) then
-      call keep_out_of_walls(sim%pairs, sim%p, moved)
+      if (sim%distributed) then
+        call keep_out_of_walls(sim%pairs, sim%p, moved, counted=[sim%domain%first_owned, sim%domain%last_owned])
+        moved = comm_sum(moved)
+        call refresh_halo(sim)
+      else
+        call keep_out_of_walls(sim%pairs, sim%p, moved)
+      end if
       sim%wall_returns = sim%wall_returns + moved
     end if
     sim%dt = dt
@@ -404,7 +448,8 @@ contains
   subroutine remove_particles(sim)
     type(simulation_t), intent(inout) :: sim
     logical, allocatable :: keep(:)
-    integer :: i, dim
+    integer :: i, dim, n_removed
+    real(dp) :: mass
 
     if (.not. (sim%case%run%has_domain .or. sim%p%has_walls)) return
     dim = sim%p%dim
@@ -433,22 +478,108 @@ contains
     end if
     allocate (keep(sim%p%n))
     keep = .true.
+    n_removed = 0
+    mass = 0.0_dp
     do i = 1, sim%p%n
       if (sim%p%ptype(i) == type_virtual) then
         keep(i) = sim%time < sim%p%wall_open_time(i) * (1.0_dp - 1.0e-12_dp)
       else if (sim%case%run%has_domain) then
         keep(i) = all(sim%p%x(1:dim, i) >= sim%case%run%domain_min(1:dim)) .and. &
           all(sim%p%x(1:dim, i) <= sim%case%run%domain_max(1:dim))
-        if (.not. keep(i)) then
-          sim%removed_count = sim%removed_count + 1
-          sim%removed_mass = sim%removed_mass + sim%p%mass(i)
+        if (.not. keep(i) .and. owned(sim, i)) then
+          n_removed = n_removed + 1
+          mass = mass + sim%p%mass(i)
         end if
       end if
     end do
+    if (sim%distributed) then
+      ! the halo copies leave with their owners; the totals are every rank's own particles
+      n_removed = comm_sum(n_removed)
+      mass = comm_sum(mass)
+      sim%n_total = comm_sum(count_owned(sim, keep))
+    else
+      sim%n_total = count(keep)
+    end if
+    sim%removed_count = sim%removed_count + n_removed
+    sim%removed_mass = sim%removed_mass + mass
     if (all(keep)) return
+    if (sim%distributed) call domain_after_keep(sim%domain, keep)
     call keep_particles(sim%p, keep)
     sim%search%valid = .false.
   end subroutine remove_particles
+
+  !> Whether local particle i is this rank's own (every particle of a run on one rank).
+  logical function owned(sim, i)
+    type(simulation_t), intent(in) :: sim
+    integer, intent(in) :: i
+
+    owned = .true.
+    if (sim%distributed) owned = i >= sim%domain%first_owned .and. i <= sim%domain%last_owned
+  end function owned
+
+  integer function count_owned(sim, keep) result(n)
+    type(simulation_t), intent(in) :: sim
+    logical, intent(in) :: keep(:)
+
+    n = count(keep(sim%domain%first_owned:sim%domain%last_owned))
+  end function count_owned
+
+  !> The particles of the run (on every rank of an MPI run).
+  integer function simulation_particle_count(sim) result(n)
+    type(simulation_t), intent(in) :: sim
+    n = sim%n_total
+  end function simulation_particle_count
+
+  !> Copy the halo particles' fields from their owners after a pair pass (MPI runs; domain).
+  subroutine refresh_halo(sim)
+    type(simulation_t), intent(inout) :: sim
+    if (sim%distributed) call domain_refresh(sim%domain, sim%p)
+  end subroutine refresh_halo
+
+  !> Every rank of an MPI run ends up with the same error, or none: the error of the lowest
+  !> rank that has one, with its status and message, so that all stop together.
+  subroutine agree(error)
+    type(error_t), allocatable, intent(inout) :: error
+    integer :: source, status
+    character(len=:), allocatable :: message
+
+    if (.not. comm_active()) return
+    source = comm_size()
+    if (allocated(error)) source = comm_rank()
+    source = comm_min(source)
+    if (source == comm_size()) return
+    status = 0
+    message = ''
+    if (comm_rank() == source) then
+      status = error%status
+      message = error%message
+    end if
+    status = comm_max(status)
+    call comm_bcast_text(message, source)
+    if (allocated(error)) deallocate (error)
+    call fatal_error(error, status, message)
+  end subroutine agree
+
+  !> What an MPI run cannot split yet, refused before anything is written.
+  subroutine check_distributable(c, n_total, error)
+    type(case_t), intent(in) :: c
+    integer, intent(in) :: n_total
+    type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: reason
+
+    reason = ''
+    if (c%sph%formulation == formulation_total_lagrangian) then
+      reason = 'formulation = ''total_lagrangian'' keeps its reference pairs on one rank'
+    else if (c%sph%search%method /= search_position_code) then
+      reason = 'the domain is cut along the position code: set &sph search = ''position_code'''
+    else if (c%sph%search_check) then
+      reason = 'search_check compares with a direct search on one rank'
+    else if (n_total < comm_size()) then
+      reason = 'it has ' // to_text(n_total) // ' particles for ' // to_text(comm_size()) // ' ranks'
+    end if
+    if (len(reason) > 0) call fatal_error(error, status_case_error, c%path // ': cannot run on ' // &
+      to_text(comm_size()) // ' MPI ranks: ' // reason // '; run it on fewer ranks or without mpirun')
+  end subroutine check_distributable
 
   logical function output_due(sim)
     type(simulation_t), intent(in) :: sim
@@ -536,10 +667,7 @@ contains
   subroutine write_frame(sim, error)
     type(simulation_t), intent(inout) :: sim
     type(error_t), allocatable, intent(out) :: error
-    character(len=16), allocatable :: real_names(:), int_names(:)
-    real(dp), allocatable :: real_fields(:, :)
-    integer, allocatable :: int_fields(:, :)
-    integer :: k
+    type(particles_t) :: full, own
     integer(i8) :: t0
 
     t0 = clock()
@@ -549,7 +677,48 @@ contains
         sim%next_output_time = sim%next_output_time + sim%case%run%output_interval
       end do
     end if
-    if (.not. sim%has_output) return
+    if (.not. sim%writes) return
+    if (sim%distributed) then
+      ! rank 0 writes the frame of every rank's particles (gathered in global order); no restart
+      ! record: a restart runs on one rank
+      call domain_gather(sim%domain, sim%p, full)
+      call gather_rank_load(sim)
+      if (sim%has_output) then
+        own = sim%p
+        sim%p = full
+        call write_fields(sim, error)
+        sim%p = own
+      end if
+      call agree(error)
+    else
+      call write_fields(sim, error)
+      if (allocated(error)) return
+      call write_restart_record(sim, error)
+    end if
+    if (allocated(error)) return
+    call write_run_record(sim, error)
+    call add_time(sim, phase_output, t0)
+  end subroutine write_frame
+
+  !> Each rank's owned and halo particles and communication time, for the run record.
+  subroutine gather_rank_load(sim)
+    type(simulation_t), intent(inout) :: sim
+    real(dp), allocatable :: load(:, :)
+
+    call comm_allgather([real(sim%domain%last_owned - sim%domain%first_owned + 1, dp), &
+      real(sim%domain%halo, dp), sim%domain%exchange_seconds, sim%domain%migration_seconds], load)
+    sim%rank_load = transpose(load)
+  end subroutine gather_rank_load
+
+  !> The frame of the particle set sim%p, in id order.
+  subroutine write_fields(sim, error)
+    type(simulation_t), intent(inout) :: sim
+    type(error_t), allocatable, intent(out) :: error
+    character(len=16), allocatable :: real_names(:), int_names(:)
+    real(dp), allocatable :: real_fields(:, :)
+    integer, allocatable :: int_fields(:, :)
+    integer :: k
+
     real_names = output_names(sim%p)
     int_names = integer_output_names(sim%p)
     allocate (real_fields(sim%p%n, size(real_names)), int_fields(sim%p%n, size(int_names)))
@@ -568,12 +737,7 @@ contains
     end block
     call h5part_write_frame(sim%output, sim%time, sim%step, real_names, real_fields, int_names, int_fields, error, &
       removed_mass=sim%removed_mass, removed_count=sim%removed_count)
-    if (allocated(error)) return
-    call write_restart_record(sim, error)
-    if (allocated(error)) return
-    call write_run_record(sim, error)
-    call add_time(sim, phase_output, t0)
-  end subroutine write_frame
+  end subroutine write_fields
 
   !> The restart record of the frame just written (restart_state).
   subroutine write_restart_record(sim, error)
@@ -613,6 +777,8 @@ contains
     record%time = sim%time
     record%threads = 1
     !$ record%threads = omp_get_max_threads()
+    record%ranks = comm_size()
+    if (allocated(sim%rank_load)) record%rank_load = sim%rank_load
     sim%phase_seconds(phase_total) = seconds_since(sim%clock_start)
     record%phase_seconds = sim%phase_seconds
     record%counters = [sim%search%global_searches, sim%search%insertion_sorts, sim%search%radix_sorts, &

@@ -15,6 +15,7 @@ module particle_fields
   public :: field_info_t, field_visitor_t, particle_field_table, visit_field, visit_fields, field_present
   public :: allocate_particles, reorder_particles, keep_particles, output_names, integer_output_names
   public :: find_component, readable_names
+  public :: allocate_like, particle_width, pack_particles, unpack_particles
   public :: shape_dim, shape_history, rule_all, rule_dim, rule_stress
   public :: group_always, group_strength, group_artificial, group_corrected, group_volumetric, group_walls
 
@@ -142,6 +143,41 @@ module particle_fields
     procedure :: real3 => reorder_real3
     procedure :: int1 => reorder_int1
   end type reorderer_t
+
+  !> Copies listed particles' values of every field into a flat buffer, field by field (the
+  !> halo exchange and the migration of an MPI run; integers travel exactly as reals).
+  type, extends(field_visitor_t) :: packer_t
+    integer, allocatable :: list(:)
+    real(dp), allocatable :: buffer(:)
+    integer :: used = 0
+  contains
+    procedure :: real1 => pack_real1
+    procedure :: real2 => pack_real2
+    procedure :: real3 => pack_real3
+    procedure :: int1 => pack_int1
+  end type packer_t
+
+  !> Writes a packed buffer's values into particles first..first+count-1.
+  type, extends(field_visitor_t) :: unpacker_t
+    integer :: first = 1, count = 0
+    real(dp), allocatable :: buffer(:)
+    integer :: used = 0
+  contains
+    procedure :: real1 => unpack_real1
+    procedure :: real2 => unpack_real2
+    procedure :: real3 => unpack_real3
+    procedure :: int1 => unpack_int1
+  end type unpacker_t
+
+  !> Counts the values one particle has over every field.
+  type, extends(field_visitor_t) :: width_counter_t
+    integer :: width = 0
+  contains
+    procedure :: real1 => width_real1
+    procedure :: real2 => width_real2
+    procedure :: real3 => width_real3
+    procedure :: int1 => width_int1
+  end type width_counter_t
 
 contains
 
@@ -279,6 +315,56 @@ contains
     allocator%has = [(group_present(p, group), group = 1, size(allocator%has))]
     call visit_fields(p, allocator, present_only=.false.)
   end subroutine allocate_particles
+
+  !> n particles with the same traits and field shapes as `template` (fields at their initial
+  !> values): the set a migration or a gather fills.
+  subroutine allocate_like(p, template, n)
+    type(particles_t), intent(out) :: p
+    type(particles_t), intent(in) :: template
+    integer, intent(in) :: n
+
+    call allocate_particles(p, n, template%dim, strength=template%strength, &
+      artificial_stress=template%artificial_stress, n_history=size(template%history, 1), &
+      walls=template%has_walls, volumetric=template%volumetric, corrected=template%corrected)
+    p%axisymmetric = template%axisymmetric
+  end subroutine allocate_like
+
+  !> Values one particle has over all the fields its set stores (the packed size of a particle;
+  !> from the fields' shapes, so an empty set has the same width as a full one).
+  integer function particle_width(p) result(width)
+    type(particles_t), intent(inout) :: p
+    type(width_counter_t) :: counter
+
+    call visit_fields(p, counter, present_only=.true.)
+    width = counter%width
+  end function particle_width
+
+  !> Every stored field of particles `list`, packed into `buffer` (particle_width values each).
+  subroutine pack_particles(p, list, buffer)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: list(:)
+    real(dp), allocatable, intent(out) :: buffer(:)
+    type(packer_t) :: packer
+
+    packer%list = list
+    allocate (packer%buffer(particle_width(p) * size(list)))
+    call visit_fields(p, packer, present_only=.true.)
+    call move_alloc(packer%buffer, buffer)
+  end subroutine pack_particles
+
+  !> The values `buffer` (from pack_particles of `count` particles) into places first.. of `p`.
+  subroutine unpack_particles(p, first, count, buffer)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: first, count
+    real(dp), intent(in) :: buffer(:)
+    type(unpacker_t) :: unpacker
+
+    if (count == 0) return
+    unpacker%first = first
+    unpacker%count = count
+    unpacker%buffer = buffer
+    call visit_fields(p, unpacker, present_only=.true.)
+  end subroutine unpack_particles
 
   !> Put old particle order(k) in place k, for every field (neighbours close in memory after a
   !> position-code sort); `order` may be shorter than n (removal). Ids travel with their
@@ -537,6 +623,128 @@ contains
     integer, allocatable, intent(inout) :: a(:)
     if (size(a) > 0) a = a(self%order)
   end subroutine reorder_int1
+
+  ! ---- packing (a field with no particles in this set takes no room)
+
+  subroutine pack_real1(self, info, a)
+    class(packer_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:)
+    integer :: k
+    if (size(a) == 0) return
+    do k = 1, size(self%list)
+      self%buffer(self%used + k) = a(self%list(k))
+    end do
+    self%used = self%used + size(self%list)
+  end subroutine pack_real1
+
+  subroutine pack_real2(self, info, a)
+    class(packer_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :)
+    integer :: k, m
+    if (size(a, 2) == 0) return
+    m = size(a, 1)
+    do k = 1, size(self%list)
+      self%buffer(self%used + 1:self%used + m) = a(:, self%list(k))
+      self%used = self%used + m
+    end do
+  end subroutine pack_real2
+
+  subroutine pack_real3(self, info, a)
+    class(packer_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :, :)
+    integer :: k, m
+    if (size(a, 3) == 0) return
+    m = size(a, 1) * size(a, 2)
+    do k = 1, size(self%list)
+      self%buffer(self%used + 1:self%used + m) = reshape(a(:, :, self%list(k)), [m])
+      self%used = self%used + m
+    end do
+  end subroutine pack_real3
+
+  subroutine pack_int1(self, info, a)
+    class(packer_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    integer, allocatable, intent(inout) :: a(:)
+    integer :: k
+    if (size(a) == 0) return
+    do k = 1, size(self%list)
+      self%buffer(self%used + k) = real(a(self%list(k)), dp)
+    end do
+    self%used = self%used + size(self%list)
+  end subroutine pack_int1
+
+  subroutine unpack_real1(self, info, a)
+    class(unpacker_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:)
+    if (size(a) == 0) return
+    a(self%first:self%first + self%count - 1) = self%buffer(self%used + 1:self%used + self%count)
+    self%used = self%used + self%count
+  end subroutine unpack_real1
+
+  subroutine unpack_real2(self, info, a)
+    class(unpacker_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :)
+    integer :: m
+    if (size(a, 2) == 0) return
+    m = size(a, 1)
+    a(:, self%first:self%first + self%count - 1) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
+      [m, self%count])
+    self%used = self%used + m * self%count
+  end subroutine unpack_real2
+
+  subroutine unpack_real3(self, info, a)
+    class(unpacker_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :, :)
+    integer :: m
+    if (size(a, 3) == 0) return
+    m = size(a, 1) * size(a, 2)
+    a(:, :, self%first:self%first + self%count - 1) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
+      [size(a, 1), size(a, 2), self%count])
+    self%used = self%used + m * self%count
+  end subroutine unpack_real3
+
+  subroutine unpack_int1(self, info, a)
+    class(unpacker_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    integer, allocatable, intent(inout) :: a(:)
+    if (size(a) == 0) return
+    a(self%first:self%first + self%count - 1) = nint(self%buffer(self%used + 1:self%used + self%count))
+    self%used = self%used + self%count
+  end subroutine unpack_int1
+
+  subroutine width_real1(self, info, a)
+    class(width_counter_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:)
+    self%width = self%width + 1
+  end subroutine width_real1
+
+  subroutine width_real2(self, info, a)
+    class(width_counter_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :)
+    self%width = self%width + size(a, 1)
+  end subroutine width_real2
+
+  subroutine width_real3(self, info, a)
+    class(width_counter_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :, :)
+    self%width = self%width + size(a, 1) * size(a, 2)
+  end subroutine width_real3
+
+  subroutine width_int1(self, info, a)
+    class(width_counter_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    integer, allocatable, intent(inout) :: a(:)
+    self%width = self%width + 1
+  end subroutine width_int1
 
   ! ---- the defaults of field_visitor_t: nothing
 

@@ -1,0 +1,497 @@
+!> Domain decomposition of an MPI run over ranges of the position-code order (thesis Paper A's
+!> sort key: box code, then x within a box). Each rank owns one contiguous range of the global
+!> order; at every global search the ranges are cut again and particles migrate to their new
+!> owner. Each rank also holds copies (the halo) of the remote particles whose boxes lie within
+!> one territory radius (kappa h_max + skin) of its own boxes' bounding box, so every pair of an
+!> owned particle is in its own list until the next global search.
+!>
+!> Local storage is [halo from lower ranks][owned][halo from higher ranks]: the ranges are
+!> contiguous in the global order, so local order is the global order with particles left out.
+!> A particle's pair row then holds its neighbours in the serial order, and every sum of an
+!> owned particle is the serial one, bit for bit. Halo particles are kept exact copies of their
+!> owners: local updates (kick, drift, return mapping) act on them alike, and every field a
+!> pair pass writes is copied again from the owners after the pass (domain_refresh). Fields
+!> travel as the field registry lists them (particle_fields: pack_particles).
+module domain
+  use kinds, only: dp, i8
+  use comm, only: comm_rank, comm_size, comm_active, comm_min, comm_max, comm_sum, comm_allgather, comm_alltoall, &
+    comm_alltoallv, comm_exchange, comm_gatherv, comm_time
+  use particles, only: particles_t
+  use particle_fields, only: allocate_like, particle_width, pack_particles, unpack_particles, reorder_particles
+  use kernel, only: kernel_support
+  use position_code, only: make_grid, codes_on_grid, code_boxes, sort_codes, sort_insertion, sort_radix
+  use neighbour_search, only: search_state_t, search_settings_t, box_side, fastest, interval_for_speed
+  implicit none
+  private
+  public :: domain_t, domain_start, domain_global_search, domain_refresh, domain_gather, domain_after_keep
+
+  integer, parameter :: samples_per_rank = 64
+
+  type :: domain_t
+    integer :: first_owned = 1, last_owned = 0   !< local places of the owned particles
+    integer, allocatable :: send_list(:)         !< local places sent to each rank, rank by rank
+    integer, allocatable :: send_counts(:)       !< (ranks) particles sent to each rank
+    integer, allocatable :: receive_counts(:)    !< (ranks) halo particles from each rank
+    integer :: halo = 0                          !< halo particles held
+    real(dp) :: exchange_seconds = 0.0_dp        !< halo refreshes
+    real(dp) :: migration_seconds = 0.0_dp       !< global searches' sort, migration, halo build
+    integer :: refreshes = 0
+  end type domain_t
+
+  !> A sort key of the global order: box code, x, then the place in the previous global order.
+  type :: keys_t
+    integer(i8), allocatable :: code(:), previous(:)
+    real(dp), allocatable :: x(:)
+  end type keys_t
+
+contains
+
+  !> Before the first search: rank r keeps the r-th of `ranks` equal blocks of the set as
+  !> created (every rank created the whole set from the case).
+  subroutine domain_start(dom, p)
+    type(domain_t), intent(out) :: dom
+    type(particles_t), intent(inout) :: p
+    integer :: first, last, n_ranks, rank
+
+    n_ranks = comm_size()
+    rank = comm_rank()
+    first = int((int(p%n, i8) * rank) / n_ranks) + 1
+    last = int((int(p%n, i8) * (rank + 1)) / n_ranks)
+    call keep_range(p, first, last)
+    dom%first_owned = 1
+    dom%last_owned = p%n
+    allocate (dom%send_list(0), dom%send_counts(n_ranks), dom%receive_counts(n_ranks))
+    dom%send_counts = 0
+    dom%receive_counts = 0
+  end subroutine domain_start
+
+  !> After a removal on this rank (keep: the particles that stay), the owned places move.
+  subroutine domain_after_keep(dom, keep)
+    type(domain_t), intent(inout) :: dom
+    logical, intent(in) :: keep(:)
+    integer :: first
+
+    first = 1 + count(keep(1:dom%first_owned - 1))
+    dom%last_owned = first - 1 + count(keep(dom%first_owned:dom%last_owned))
+    dom%first_owned = first
+  end subroutine domain_after_keep
+
+  !> The global search of an MPI run: drop the halo, code the owned particles on the global
+  !> grid, sort them, cut the global order into ranges, migrate, build the halo, and leave the
+  !> search state as search_prepare would (codes of every local particle, grid, skin, interval).
+  subroutine domain_global_search(dom, state, settings, p, dt)
+    type(domain_t), intent(inout) :: dom
+    type(search_state_t), intent(inout) :: state
+    type(search_settings_t), intent(in) :: settings
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: dt
+    type(keys_t) :: keys
+    integer, allocatable :: order(:)
+    integer :: used, n_before
+    integer(i8) :: offset
+    real(dp) :: h_max, kappa, lower(3), upper(3), box, t0
+
+    t0 = comm_time()
+    call keep_range(p, dom%first_owned, dom%last_owned)
+    kappa = kernel_support(settings%kernel)
+    h_max = 0.0_dp
+    if (p%n > 0) h_max = maxval(p%h)
+    h_max = comm_max(h_max)
+    call global_bounds(p, lower, upper)
+    box = box_side(settings%box_factor, kappa, settings%skin_factor, h_max)
+    state%grid = make_grid(lower, upper, box, p%dim)
+    ! place of each owned particle in the previous global order
+    n_before = p%n
+    offset = exclusive_offset(n_before)
+    allocate (keys%code(p%n))
+    call codes_on_grid(p%x, state%grid, keys%code)
+    allocate (order(p%n))
+    call sort_codes(keys%code, order, settings%sort, state%sorted_before .and. state%valid, p%x, used)
+    if (used == sort_insertion) state%insertion_sorts = state%insertion_sorts + 1
+    if (used == sort_radix) state%radix_sorts = state%radix_sorts + 1
+    call reorder_particles(p, order)
+    keys%previous = offset + int(order, i8)
+    keys%x = p%x(1, :)
+    call migrate(p, keys)
+    call build_halo(dom, p, keys, state%grid, kappa * h_max + settings%skin_factor * h_max)
+    if (allocated(state%codes)) deallocate (state%codes)
+    allocate (state%codes(p%n))
+    call codes_on_grid(p%x, state%grid, state%codes)
+    state%sorted_before = .true.
+    state%skin = settings%skin_factor * h_max
+    state%steps_allowed = interval_for_speed(state%skin, comm_max(fastest(p%v)), dt)
+    state%global_searches = state%global_searches + 1
+    state%valid = .false.
+    dom%migration_seconds = dom%migration_seconds + (comm_time() - t0)
+  end subroutine domain_global_search
+
+  !> Copy every field of the halo particles from their owners again (after a pair pass wrote
+  !> the fields of every local particle, the halo's from incomplete rows).
+  subroutine domain_refresh(dom, p)
+    type(domain_t), intent(inout) :: dom
+    type(particles_t), intent(inout) :: p
+    real(dp), allocatable :: send(:), received(:)
+    real(dp) :: t0
+    integer :: width
+
+    if (.not. comm_active()) return
+    t0 = comm_time()
+    width = particle_width(p)
+    call pack_by_rank(p, dom%send_list, dom%send_counts, send)
+    allocate (received(width * sum(dom%receive_counts)))
+    call comm_exchange(send, width * dom%send_counts, received, width * dom%receive_counts)
+    call unpack_halo(dom, p, received, width)
+    dom%refreshes = dom%refreshes + 1
+    dom%exchange_seconds = dom%exchange_seconds + (comm_time() - t0)
+  end subroutine domain_refresh
+
+  !> Rank 0 receives every rank's owned particles, in rank order (the global order); the other
+  !> ranks get an empty set. Frames are written from it (one file in the serial layout).
+  subroutine domain_gather(dom, p, full)
+    type(domain_t), intent(in) :: dom
+    type(particles_t), intent(inout) :: p
+    type(particles_t), intent(out) :: full
+    real(dp), allocatable :: send(:), gathered(:)
+    integer, allocatable :: counts(:, :)
+    integer :: r, width, at, first
+    integer :: k
+
+    call pack_particles(p, [(k, k = dom%first_owned, dom%last_owned)], send)
+    call comm_gatherv(send, gathered)
+    call comm_allgather([dom%last_owned - dom%first_owned + 1], counts)
+    width = particle_width(p)
+    if (comm_rank() /= 0) then
+      call allocate_like(full, p, 0)
+      return
+    end if
+    call allocate_like(full, p, sum(counts(1, :)))
+    at = 1
+    first = 1
+    do r = 1, size(counts, 2)
+      call unpack_particles(full, first, counts(1, r), gathered(at:at + width * counts(1, r) - 1))
+      at = at + width * counts(1, r)
+      first = first + counts(1, r)
+    end do
+  end subroutine domain_gather
+
+  ! ---- the steps of a global search
+
+  !> Keep local places first..last only.
+  subroutine keep_range(p, first, last)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: first, last
+    integer :: k
+
+    if (first == 1 .and. last == p%n) return
+    call reorder_particles(p, [(k, k = first, last)])
+    p%n = max(last - first + 1, 0)
+  end subroutine keep_range
+
+  subroutine global_bounds(p, lower, upper)
+    type(particles_t), intent(in) :: p
+    real(dp), intent(out) :: lower(3), upper(3)
+    integer :: d
+
+    lower = 0.0_dp
+    upper = 0.0_dp
+    do d = 1, p%dim
+      if (p%n > 0) then
+        lower(d) = minval(p%x(d, 1:p%n))
+        upper(d) = maxval(p%x(d, 1:p%n))
+      else
+        lower(d) = huge(1.0_dp)
+        upper(d) = -huge(1.0_dp)
+      end if
+      lower(d) = comm_min(lower(d))
+      upper(d) = comm_max(upper(d))
+    end do
+  end subroutine global_bounds
+
+  !> The number of particles on the ranks below this one.
+  integer(i8) function exclusive_offset(n) result(offset)
+    integer, intent(in) :: n
+    integer, allocatable :: counts(:, :)
+    integer :: r
+
+    call comm_allgather([n], counts)
+    offset = 0
+    do r = 1, comm_rank()
+      offset = offset + counts(1, r)
+    end do
+  end function exclusive_offset
+
+  !> Send each sorted owned particle to the rank whose range of the global order holds its key,
+  !> then put what arrived in key order.
+  subroutine migrate(p, keys)
+    type(particles_t), intent(inout) :: p
+    type(keys_t), intent(inout) :: keys
+    type(particles_t) :: arrived
+    type(keys_t) :: got
+    integer, allocatable :: send_counts(:), receive_counts(:), order(:)
+    real(dp), allocatable :: send(:), received(:), xs(:), x_got(:)
+    integer :: width, k, r, n_ranks, first
+
+    n_ranks = comm_size()
+    call rank_counts(keys, splitters(keys), send_counts)
+    receive_counts = comm_alltoall(send_counts)
+    width = particle_width(p)
+    ! the particles go in key order, so each rank's share is one block of the local order
+    call pack_by_rank(p, [(k, k = 1, p%n)], send_counts, send)
+    call comm_alltoallv(send, width * send_counts, received, width * receive_counts)
+    call comm_alltoallv(keys%code, send_counts, got%code, receive_counts)
+    call comm_alltoallv(keys%previous, send_counts, got%previous, receive_counts)
+    xs = keys%x
+    call comm_alltoallv(xs, send_counts, x_got, receive_counts)
+    got%x = x_got
+    call allocate_like(arrived, p, sum(receive_counts))
+    first = 1
+    k = 1
+    do r = 1, n_ranks
+      call unpack_particles(arrived, first, receive_counts(r), received(k:k + width * receive_counts(r) - 1))
+      first = first + receive_counts(r)
+      k = k + width * receive_counts(r)
+    end do
+    order = key_order(got)
+    call reorder_particles(arrived, order)
+    keys%code = got%code(order)
+    keys%previous = got%previous(order)
+    keys%x = got%x(order)
+    p = arrived
+  end subroutine migrate
+
+  !> Keys that cut the global order into ranges of equal particle count: each rank offers
+  !> samples_per_rank keys of its sorted particles, each standing for the particles before it.
+  function splitters(keys) result(cuts)
+    type(keys_t), intent(in) :: keys
+    type(keys_t) :: cuts, all_samples
+    integer(i8) :: code(samples_per_rank), previous(samples_per_rank)
+    real(dp) :: x(samples_per_rank), weight(samples_per_rank)
+    integer(i8), allocatable :: code_all(:, :), previous_all(:, :)
+    real(dp), allocatable :: x_all(:, :), weight_all(:, :), weights(:)
+    integer, allocatable :: order(:)
+    integer :: j, k, last, n, n_ranks, r
+    real(dp) :: total, running
+
+    n = size(keys%code)
+    n_ranks = comm_size()
+    code = huge(1_i8)
+    previous = huge(1_i8)
+    x = huge(1.0_dp)
+    weight = 0.0_dp
+    last = 0
+    do j = 1, min(samples_per_rank, n)
+      k = int((int(n, i8) * j) / min(samples_per_rank, n))
+      code(j) = keys%code(k)
+      previous(j) = keys%previous(k)
+      x(j) = keys%x(k)
+      weight(j) = real(k - last, dp)
+      last = k
+    end do
+    call comm_allgather(code, code_all)
+    call comm_allgather(previous, previous_all)
+    call comm_allgather(x, x_all)
+    call comm_allgather(weight, weight_all)
+    all_samples%code = reshape(code_all, [size(code_all)])
+    all_samples%previous = reshape(previous_all, [size(previous_all)])
+    all_samples%x = reshape(x_all, [size(x_all)])
+    weights = reshape(weight_all, [size(weight_all)])
+    order = key_order(all_samples)
+    total = sum(weights)
+    allocate (cuts%code(n_ranks - 1), cuts%previous(n_ranks - 1), cuts%x(n_ranks - 1))
+    ! cut r: the first sample by which r/n_ranks of the particles are reached
+    running = 0.0_dp
+    r = 1
+    do j = 1, size(order)
+      running = running + weights(order(j))
+      do while (r <= n_ranks - 1)
+        if (running < total * real(r, dp) / real(n_ranks, dp)) exit
+        cuts%code(r) = all_samples%code(order(j))
+        cuts%previous(r) = all_samples%previous(order(j))
+        cuts%x(r) = all_samples%x(order(j))
+        r = r + 1
+      end do
+    end do
+    do while (r <= n_ranks - 1)   ! no particles at all
+      cuts%code(r) = huge(1_i8)
+      cuts%previous(r) = huge(1_i8)
+      cuts%x(r) = huge(1.0_dp)
+      r = r + 1
+    end do
+  end function splitters
+
+  !> Particles (in key order) for each rank: rank r takes the keys after cut r and up to cut
+  !> r + 1 (rank 0 from the start, the last rank to the end).
+  subroutine rank_counts(keys, cuts, counts)
+    type(keys_t), intent(in) :: keys, cuts
+    integer, allocatable, intent(out) :: counts(:)
+    integer :: k, r
+
+    allocate (counts(comm_size()))
+    counts = 0
+    r = 1
+    do k = 1, size(keys%code)
+      do while (r <= size(cuts%code))
+        if (.not. key_after(keys, k, cuts, r)) exit
+        r = r + 1
+      end do
+      counts(r) = counts(r) + 1
+    end do
+  end subroutine rank_counts
+
+  !> Whether key a(i) comes after key b(j).
+  pure logical function key_after(a, i, b, j)
+    type(keys_t), intent(in) :: a, b
+    integer, intent(in) :: i, j
+
+    if (a%code(i) /= b%code(j)) then
+      key_after = a%code(i) > b%code(j)
+    else if (a%x(i) /= b%x(j)) then
+      key_after = a%x(i) > b%x(j)
+    else
+      key_after = a%previous(i) > b%previous(j)
+    end if
+  end function key_after
+
+  !> The places of `keys` in increasing key order (a merge sort: the keys arrive as sorted
+  !> runs, one per rank).
+  function key_order(keys) result(order)
+    type(keys_t), intent(in) :: keys
+    integer, allocatable :: order(:), spare(:)
+    integer :: n, width, left, middle, right, i, j, k
+
+    n = size(keys%code)
+    order = [(k, k = 1, n)]
+    allocate (spare(n))
+    width = 1
+    do while (width < n)
+      left = 1
+      do while (left <= n)
+        middle = min(left + width, n + 1)
+        right = min(left + 2 * width, n + 1)
+        i = left
+        j = middle
+        do k = left, right - 1
+          if (i < middle .and. (j >= right .or. .not. key_after(keys, order(i), keys, order(j)))) then
+            spare(k) = order(i)
+            i = i + 1
+          else
+            spare(k) = order(j)
+            j = j + 1
+          end if
+        end do
+        left = right
+      end do
+      order = spare
+      width = 2 * width
+    end do
+  end function key_order
+
+  !> The halo: this rank's owned particles that each other rank needs (boxes within `radius`
+  !> of that rank's box bounding box), sent to it; what comes back is stored around the owned
+  !> particles in rank order.
+  subroutine build_halo(dom, p, keys, grid, radius)
+    use position_code, only: code_grid_t
+    type(domain_t), intent(inout) :: dom
+    type(particles_t), intent(inout) :: p
+    type(keys_t), intent(in) :: keys
+    type(code_grid_t), intent(in) :: grid
+    real(dp), intent(in) :: radius
+    integer(i8) :: bounds(6), b(3), reach
+    integer(i8), allocatable :: all_bounds(:, :)
+    integer, allocatable :: list(:)
+    integer :: k, r, n_ranks, me, n_owned, width, n_left, n_right
+    logical, allocatable :: wanted(:)
+    type(particles_t) :: local
+    real(dp), allocatable :: owned(:), send(:), received(:)
+
+    n_ranks = comm_size()
+    me = comm_rank() + 1
+    n_owned = p%n
+    bounds(1:3) = huge(1_i8)
+    bounds(4:6) = -huge(1_i8)
+    do k = 1, n_owned
+      b = code_boxes(keys%code(k))
+      bounds(1:3) = min(bounds(1:3), b)
+      bounds(4:6) = max(bounds(4:6), b)
+    end do
+    call comm_allgather(bounds, all_bounds)
+    allocate (wanted(n_owned))
+    ! boxes a territory reaches, with room for the rounding of the box indices
+    reach = int(radius * (1.0_dp + 1.0e-9_dp) / grid%box, i8) + 1_i8
+    if (allocated(dom%send_list)) deallocate (dom%send_list)
+    allocate (dom%send_list(0))
+    dom%send_counts = 0
+    do r = 1, n_ranks
+      if (r == me .or. all_bounds(1, r) > all_bounds(4, r)) cycle
+      do k = 1, n_owned
+        b = code_boxes(keys%code(k))
+        wanted(k) = all(b >= all_bounds(1:3, r) - reach) .and. all(b <= all_bounds(4:6, r) + reach)
+      end do
+      list = pack([(k, k = 1, n_owned)], wanted(1:n_owned))
+      dom%send_list = [dom%send_list, list]
+      dom%send_counts(r) = size(list)
+    end do
+    dom%receive_counts = comm_alltoall(dom%send_counts)
+    width = particle_width(p)
+    call pack_by_rank(p, dom%send_list, dom%send_counts, send)
+    allocate (received(width * sum(dom%receive_counts)))
+    call comm_exchange(send, width * dom%send_counts, received, width * dom%receive_counts)
+    n_left = sum(dom%receive_counts(1:me - 1))
+    n_right = sum(dom%receive_counts(me + 1:n_ranks))
+    call allocate_like(local, p, n_left + n_owned + n_right)
+    call pack_particles(p, [(k, k = 1, n_owned)], owned)
+    call unpack_particles(local, n_left + 1, n_owned, owned)
+    p = local
+    dom%first_owned = n_left + 1
+    dom%last_owned = n_left + n_owned
+    dom%send_list = dom%send_list + n_left
+    dom%halo = n_left + n_right
+    call unpack_halo(dom, p, received, width)
+  end subroutine build_halo
+
+  !> Pack the particles of `list`, rank by rank (counts(r) of them for rank r - 1).
+  subroutine pack_by_rank(p, list, counts, buffer)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: list(:), counts(:)
+    real(dp), allocatable, intent(out) :: buffer(:)
+    real(dp), allocatable :: part(:)
+    integer :: r, first, at, width
+
+    width = particle_width(p)
+    allocate (buffer(width * sum(counts)))
+    first = 1
+    at = 1
+    do r = 1, size(counts)
+      if (counts(r) == 0) cycle
+      call pack_particles(p, list(first:first + counts(r) - 1), part)
+      buffer(at:at + size(part) - 1) = part
+      first = first + counts(r)
+      at = at + size(part)
+    end do
+  end subroutine pack_by_rank
+
+  !> The halo particles of `received` (rank by rank) into their local places.
+  subroutine unpack_halo(dom, p, received, width)
+    type(domain_t), intent(in) :: dom
+    type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: received(:)
+    integer, intent(in) :: width
+    integer :: r, me, first, at, count_r
+
+    me = comm_rank() + 1
+    first = 1
+    at = 1
+    do r = 1, size(dom%receive_counts)
+      if (r == me) then
+        first = dom%last_owned + 1
+        cycle
+      end if
+      count_r = dom%receive_counts(r)
+      if (count_r == 0) cycle
+      call unpack_particles(p, first, count_r, received(at:at + width * count_r - 1))
+      first = first + count_r
+      at = at + width * count_r
+    end do
+  end subroutine unpack_halo
+
+end module domain
