@@ -83,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the run of CASE that wrote this results file, from its last "
         "complete frame, writing on into it (the same steps as a run that never stopped)",
     )
+    run.add_argument(
+        "--ranks", metavar="N", type=int, default=1,
+        help="run on N MPI ranks (mpirun -np N sphsim; a build with MPI, meson option -Dmpi)")
+    run.add_argument(
+        "--threads", metavar="T", type=int,
+        help="OpenMP threads (of each rank); default: OMP_NUM_THREADS or all cores")
     run.add_argument("-q", "--quiet", action="store_true", help="do not show the progress bar")
 
     info = commands.add_parser(
@@ -312,7 +318,8 @@ def _cmd_run(args) -> int:
         return 1
     out = args.restart or args.output or Path(Path(args.case).stem + ".h5")
     try:
-        with run(args.case, out=out, progress=not args.quiet, restart=bool(args.restart)) as results:
+        with run(args.case, out=out, progress=not args.quiet, restart=bool(args.restart), ranks=args.ranks,
+                 threads=args.threads) as results:
             print(f"results written to {out} ({len(results)} frames, "
                   f"t = {results.times[-1]:.6g}, status: {results.status})")
     except SimulationError:

@@ -14,4 +14,5 @@ py.install_sources(
   'riemann.py',
   'simulation.py',
   'study.py',
+  'launch.py',
   subdir: 'pysph_fortran')

@@ -257,6 +257,14 @@ class Results:
             lines.append(f"steps:      {info['steps']} (time {info.get('time', float('nan')):.6g})")
         if "threads" in info:
             lines.append(f"threads:    {info['threads']}")
+        if int(info.get("ranks", 1)) > 1 and "rank_particles" in info:
+            lines.append(f"MPI ranks:  {info['ranks']} (at the last frame: owned and halo particles, "
+                         "seconds of halo exchange and of global searches)")
+            for r, (own, halo, exchange, search) in enumerate(zip(
+                    info["rank_particles"], info["rank_halo"], info["rank_exchange_seconds"],
+                    info["rank_migration_seconds"])):
+                lines.append(f"  rank {r:<4d}{int(own):10d} owned {int(halo):8d} halo "
+                             f"{exchange:9.3f} s exchange {search:9.3f} s search")
         total = info.get("wall_total")
         phases = [(p, info[f"wall_{p}"]) for p in WALL_PHASES if f"wall_{p}" in info]
         if phases or total is not None:

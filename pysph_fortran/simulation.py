@@ -283,11 +283,18 @@ def _clock(seconds: float) -> str:
     return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
-def run(case_or_path, out=None, progress: bool = False, restart: bool = False) -> Results:
+def run(case_or_path, out=None, progress: bool = False, restart: bool = False, ranks: int = 1,
+        threads: int | None = None) -> Results:
     """Run a case to its end and return its :class:`Results`.
 
     With *restart*, continue the run that wrote *out* from its last complete
     frame instead of starting afresh (see :class:`Simulation`).
+
+    With *ranks* > 1 the case runs as ``mpirun -np ranks sphsim`` (a build with
+    MPI, meson option ``-Dmpi``), each rank with *threads* OpenMP threads; with
+    *threads* alone it runs in one ``sphsim`` process of that many threads.
+    Either way the results file is the same as that of a run in this process
+    (:mod:`pysph_fortran.launch`).
 
     When *out* is ``None`` the results go to ``results.h5`` in a new
     temporary directory (``tempfile.mkdtemp``) that is **not** deleted; its
@@ -296,6 +303,16 @@ def run(case_or_path, out=None, progress: bool = False, restart: bool = False) -
     """
     if out is None:
         out = Path(tempfile.mkdtemp(prefix="pysph_run_")) / "results.h5"
+    if ranks != 1 or threads is not None:
+        from .launch import run_sphsim
+
+        out = Path(out)
+        if isinstance(case_or_path, (str, os.PathLike)):
+            case_path = Path(case_or_path)
+        else:
+            case_path = case_or_path.write(out.with_suffix(".nml"))
+        run_sphsim(case_path, out, ranks=ranks, threads=threads, quiet=not progress, restart=restart)
+        return Results(out)
     with Simulation(case_or_path, out=out, restart=restart) as sim:
         sim.run_to_end(progress=progress)
     return Results(out)

@@ -33,6 +33,7 @@ module case_type
     real(dp) :: dt_min = 0.0_dp
     real(dp) :: output_interval = 0.0_dp
     real(dp) :: progress_interval = 5.0_dp
+    real(dp) :: rebalance_threshold = 0.1_dp   !< MPI: work imbalance that cuts the ranges again
     logical :: allow_unstable = .false.
     real(dp) :: gravity(3) = 0.0_dp
     logical :: axisymmetric = .false.   !< (r, z) rings; x(1) = r >= 0

@@ -51,6 +51,8 @@ contains
     if (allocated(error)) return
     call context%get('progress_interval', case%run%progress_interval, error)
     if (allocated(error)) return
+    call context%get('rebalance_threshold', case%run%rebalance_threshold, error)
+    if (allocated(error)) return
     call context%get_vector('gravity', case%run%dimension, case%run%gravity, error)
     if (allocated(error)) return
     call context%get('allow_unstable', case%run%allow_unstable, error)

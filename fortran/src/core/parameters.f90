@@ -118,6 +118,9 @@ contains
             'run a fixed dt above the stable (CFL) limit instead of refusing it, for stability studies'), &
       entry('run', 'progress_interval', kind_real, 's (wall)', '5', &
             'wall-clock seconds between progress lines of sphsim', gt=0.0_dp), &
+      entry('run', 'rebalance_threshold', kind_real, '-', '0.1', &
+            'MPI runs: at a global search the ranges of the particle order are cut again when the ' // &
+            'busiest rank has more than this fraction above the mean work (pairs + particles)', ge=0.0_dp), &
       ! ---- &sph: the discretisation
       entry('sph', 'kernel', kind_string, '-', 'cubic_spline', 'smoothing kernel', &
             choices='cubic_spline|quintic_spline|wendland_c2'), &

@@ -48,7 +48,8 @@ contains
   end function comm_library
 
   !> Start MPI when a launcher started this process on several ranks (Open MPI:
-  !> OMPI_COMM_WORLD_SIZE; MPICH, Intel MPI: PMI_SIZE); otherwise stay serial.
+  !> OMPI_COMM_WORLD_SIZE; MPICH, Intel MPI: PMI_SIZE); otherwise (no launcher, or one rank)
+  !> stay serial.
   subroutine comm_init()
     character(len=*), parameter :: names(2) = [character(len=20) :: 'OMPI_COMM_WORLD_SIZE', 'PMI_SIZE']
     character(len=32) :: text
@@ -60,7 +61,7 @@ contains
       call get_environment_variable(trim(names(k)), text, length, status)
       if (status /= 0 .or. length == 0) cycle
       read (text, *, iostat=status) ranks
-      if (status == 0) launched = .true.
+      if (status == 0 .and. ranks > 1) launched = .true.
     end do
     if (.not. launched) return
     ! threads run inside a rank between the calls; only the main thread talks to MPI

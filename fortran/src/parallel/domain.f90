@@ -27,6 +27,12 @@ module domain
 
   integer, parameter :: samples_per_rank = 64
 
+  !> A sort key of the global order: box code, x, then the place in the previous global order.
+  type :: keys_t
+    integer(i8), allocatable :: code(:), previous(:)
+    real(dp), allocatable :: x(:)
+  end type keys_t
+
   type :: domain_t
     integer :: first_owned = 1, last_owned = 0   !< local places of the owned particles
     integer, allocatable :: send_list(:)         !< local places sent to each rank, rank by rank
@@ -36,21 +42,22 @@ module domain
     real(dp) :: exchange_seconds = 0.0_dp        !< halo refreshes
     real(dp) :: migration_seconds = 0.0_dp       !< global searches' sort, migration, halo build
     integer :: refreshes = 0
+    !> the cut keys of the ranges: rank r owns the keys after cut r and up to cut r + 1
+    type(keys_t) :: cuts
+    logical :: has_cuts = .false.
+    real(dp) :: threshold = 0.1_dp               !< work imbalance that cuts the ranges again
+    integer :: rebalances = 0                    !< times the ranges were cut
   end type domain_t
 
-  !> A sort key of the global order: box code, x, then the place in the previous global order.
-  type :: keys_t
-    integer(i8), allocatable :: code(:), previous(:)
-    real(dp), allocatable :: x(:)
-  end type keys_t
 
 contains
 
   !> Before the first search: rank r keeps the r-th of `ranks` equal blocks of the set as
   !> created (every rank created the whole set from the case).
-  subroutine domain_start(dom, p)
+  subroutine domain_start(dom, p, threshold)
     type(domain_t), intent(out) :: dom
     type(particles_t), intent(inout) :: p
+    real(dp), intent(in) :: threshold
     integer :: first, last, n_ranks, rank
 
     n_ranks = comm_size()
@@ -63,6 +70,7 @@ contains
     allocate (dom%send_list(0), dom%send_counts(n_ranks), dom%receive_counts(n_ranks))
     dom%send_counts = 0
     dom%receive_counts = 0
+    dom%threshold = threshold
   end subroutine domain_start
 
   !> After a removal on this rank (keep: the particles that stay), the owned places move.
@@ -79,19 +87,22 @@ contains
   !> The global search of an MPI run: drop the halo, code the owned particles on the global
   !> grid, sort them, cut the global order into ranges, migrate, build the halo, and leave the
   !> search state as search_prepare would (codes of every local particle, grid, skin, interval).
-  subroutine domain_global_search(dom, state, settings, p, dt)
+  !> `work` is each local particle's cost (its pairs and itself, from the last pair list).
+  subroutine domain_global_search(dom, state, settings, p, dt, work)
     type(domain_t), intent(inout) :: dom
     type(search_state_t), intent(inout) :: state
     type(search_settings_t), intent(in) :: settings
     type(particles_t), intent(inout) :: p
-    real(dp), intent(in) :: dt
+    real(dp), intent(in) :: dt, work(:)
     type(keys_t) :: keys
+    real(dp), allocatable :: owned_work(:)
     integer, allocatable :: order(:)
     integer :: used, n_before
     integer(i8) :: offset
     real(dp) :: h_max, kappa, lower(3), upper(3), box, t0
 
     t0 = comm_time()
+    owned_work = work(dom%first_owned:dom%last_owned)
     call keep_range(p, dom%first_owned, dom%last_owned)
     kappa = kernel_support(settings%kernel)
     h_max = 0.0_dp
@@ -112,7 +123,9 @@ contains
     call reorder_particles(p, order)
     keys%previous = offset + int(order, i8)
     keys%x = p%x(1, :)
-    call migrate(p, keys)
+    owned_work = owned_work(order)
+    call choose_cuts(dom, keys, owned_work)
+    call migrate(p, keys, dom%cuts)
     call build_halo(dom, p, keys, state%grid, kappa * h_max + settings%skin_factor * h_max)
     if (allocated(state%codes)) deallocate (state%codes)
     allocate (state%codes(p%n))
@@ -222,9 +235,10 @@ contains
 
   !> Send each sorted owned particle to the rank whose range of the global order holds its key,
   !> then put what arrived in key order.
-  subroutine migrate(p, keys)
+  subroutine migrate(p, keys, cuts)
     type(particles_t), intent(inout) :: p
     type(keys_t), intent(inout) :: keys
+    type(keys_t), intent(in) :: cuts
     type(particles_t) :: arrived
     type(keys_t) :: got
     integer, allocatable :: send_counts(:), receive_counts(:), order(:)
@@ -232,7 +246,7 @@ contains
     integer :: width, k, r, n_ranks, first
 
     n_ranks = comm_size()
-    call rank_counts(keys, splitters(keys), send_counts)
+    call rank_counts(keys, cuts, send_counts)
     receive_counts = comm_alltoall(send_counts)
     width = particle_width(p)
     ! the particles go in key order, so each rank's share is one block of the local order
@@ -259,10 +273,39 @@ contains
     p = arrived
   end subroutine migrate
 
-  !> Keys that cut the global order into ranges of equal particle count: each rank offers
-  !> samples_per_rank keys of its sorted particles, each standing for the particles before it.
-  function splitters(keys) result(cuts)
+  !> Keep the ranges of the last cut while the busiest rank's work under them stays within the
+  !> threshold of the mean; otherwise (and at the first search) cut again.
+  subroutine choose_cuts(dom, keys, work)
+    type(domain_t), intent(inout) :: dom
     type(keys_t), intent(in) :: keys
+    real(dp), intent(in) :: work(:)
+    real(dp), allocatable :: loads(:, :), load(:)
+    integer, allocatable :: counts(:)
+    integer :: r, first
+
+    if (dom%has_cuts) then
+      call rank_counts(keys, dom%cuts, counts)
+      allocate (load(size(counts)))
+      first = 1
+      do r = 1, size(counts)
+        load(r) = sum(work(first:first + counts(r) - 1))
+        first = first + counts(r)
+      end do
+      call comm_allgather(load, loads)
+      load = sum(loads, dim=2)
+      if (maxval(load) <= (1.0_dp + dom%threshold) * sum(load) / size(load)) return
+    end if
+    dom%cuts = splitters(keys, work)
+    dom%has_cuts = .true.
+    dom%rebalances = dom%rebalances + 1
+  end subroutine choose_cuts
+
+  !> Keys that cut the global order into ranges of equal work: each rank offers
+  !> samples_per_rank keys of its sorted particles, each standing for the work of the particles
+  !> since the one before it.
+  function splitters(keys, work) result(cuts)
+    type(keys_t), intent(in) :: keys
+    real(dp), intent(in) :: work(:)
     type(keys_t) :: cuts, all_samples
     integer(i8) :: code(samples_per_rank), previous(samples_per_rank)
     real(dp) :: x(samples_per_rank), weight(samples_per_rank)
@@ -284,7 +327,7 @@ contains
       code(j) = keys%code(k)
       previous(j) = keys%previous(k)
       x(j) = keys%x(k)
-      weight(j) = real(k - last, dp)
+      weight(j) = sum(work(last + 1:k))
       last = k
     end do
     call comm_allgather(code, code_all)
@@ -358,6 +401,7 @@ contains
     type(keys_t), intent(in) :: keys
     integer, allocatable :: order(:), spare(:)
     integer :: n, width, left, middle, right, i, j, k
+    logical :: take_left
 
     n = size(keys%code)
     order = [(k, k = 1, n)]
@@ -371,7 +415,9 @@ contains
         i = left
         j = middle
         do k = left, right - 1
-          if (i < middle .and. (j >= right .or. .not. key_after(keys, order(i), keys, order(j)))) then
+          take_left = i < middle
+          if (take_left .and. j < right) take_left = .not. key_after(keys, order(i), keys, order(j))
+          if (take_left) then
             spare(k) = order(i)
             i = i + 1
           else

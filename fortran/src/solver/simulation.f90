@@ -105,7 +105,7 @@ contains
     if (sim%distributed) then
       call check_distributable(sim%case, sim%n_total, error)
       if (allocated(error)) return
-      call domain_start(sim%domain, sim%p)
+      call domain_start(sim%domain, sim%p, sim%case%run%rebalance_threshold)
     end if
     call start_leapfrog(sim%p)
     sim%ready = .true.
@@ -218,7 +218,7 @@ contains
       ! every rank searches when one must: the ranges of the global order are cut again
       call check_global_search(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, due)
       if (comm_any(due)) call domain_global_search(sim%domain, sim%search, sim%case%sph%search, sim%p, &
-        sim%dt_previous)
+        sim%dt_previous, particle_work(sim))
     else
       call search_prepare(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%p%v, sim%dt_previous, &
         sim%order, reorder)
@@ -227,6 +227,21 @@ contains
     call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs, &
       w_needed=kernel_values_needed(sim))
   end subroutine find_neighbours
+
+  !> Each particle's share of a step's work, for cutting an MPI run into ranges: its pairs in
+  !> the last pair list and itself (1 each before there is a list, or after a removal).
+  function particle_work(sim) result(work)
+    type(simulation_t), intent(in) :: sim
+    real(dp), allocatable :: work(:)
+    integer :: i
+
+    allocate (work(sim%p%n))
+    work = 1.0_dp
+    if (sim%pairs%n /= sim%p%n .or. .not. allocated(sim%pairs%start)) return
+    do i = 1, sim%p%n
+      work(i) = 1.0_dp + real(sim%pairs%start(i + 1) - sim%pairs%start(i), dp)
+    end do
+  end function particle_work
 
   !> Whether any sum of this run reads the pairs' kernel values W_ij (not only their gradients):
   !> summation density and the Shepard filter, wall particles' state, artificial stress,
@@ -706,7 +721,8 @@ contains
     real(dp), allocatable :: load(:, :)
 
     call comm_allgather([real(sim%domain%last_owned - sim%domain%first_owned + 1, dp), &
-      real(sim%domain%halo, dp), sim%domain%exchange_seconds, sim%domain%migration_seconds], load)
+      real(sim%domain%halo, dp), sim%domain%exchange_seconds, sim%domain%migration_seconds, &
+      real(sim%domain%rebalances, dp)], load)
     sim%rank_load = transpose(load)
   end subroutine gather_rank_load
 
