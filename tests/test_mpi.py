@@ -94,10 +94,11 @@ def assert_same_as_serial(case_path, folder, ranks):
 ])
 def test_shipped_case_is_bitwise_serial(tmp_path, name, steps, ranks):
     attrs = assert_same_as_serial(shipped(name, tmp_path, steps), tmp_path, ranks)
-    owned = attrs["rank_particles"]
-    # every rank owns a share near the mean: the ranges are cut for equal work (pairs plus
-    # particles), so the particle counts differ where the pair counts do (walls, free surfaces)
-    assert np.all(np.abs(owned - owned.mean()) <= 0.25 * owned.mean() + 1), owned
+    # the ranges are cut for equal work (pairs plus particles; the particle counts then differ
+    # where the pair counts do), and cut again at a global search once the busiest rank is 10 %
+    # over the mean: between searches the work drifts a little further
+    work = attrs["rank_work"]
+    assert work.max() <= 1.25 * work.mean(), work
 
 
 @pytest.mark.parametrize("ranks", [2, 3])
@@ -119,7 +120,7 @@ def column(folder, **run_changes):
     """A column of 24 elastic particles (one wide) moving up out of the removal domain, row
     by row: at the end fewer particles than ranks are left, so ranks own nothing."""
     case = Case(
-        run=dict(name="leaving", dimension=2, t_end=0.0011, dt=2.0e-6, output_interval=1.0e-4,
+        run=dict(name="leaving", dimension=2, t_end=0.00118, dt=2.0e-6, output_interval=1.0e-4,
                  domain_min=[-1.0, -1.0], domain_max=[1.0, 0.0245], **run_changes),
         sph=dict(search="position_code", density="continuity", h_factor=1.2),
         materials=[dict(id=1, model="elastic", reference_density=1000.0, bulk_modulus=1.0e6,
@@ -146,24 +147,26 @@ def test_particles_migrate_from_their_first_ranks(tmp_path):
     attrs = assert_same_as_serial(case, tmp_path, 3)
     assert attrs["search_global"] >= 1
     assert np.all(attrs["rank_cuts"] >= 1)
-    assert np.ptp(attrs["rank_particles"]) <= 0.25 * attrs["rank_particles"].mean()
+    assert attrs["rank_work"].max() <= 1.25 * attrs["rank_work"].mean()
 
 
 def two_blocks(folder):
-    """A soft block at rest below a stiff one: at the fixed step the stiff block is unstable and
-    blows up; the soft one (on another rank) stays quiet."""
+    """A soft block at rest below a stiff one whose halves slide past each other: at the fixed
+    step the stiff block is unstable and blows up; the soft one (on another rank) stays quiet."""
     case = Case(
-        run=dict(name="blow_up", dimension=2, n_steps=400, dt=2.0e-6, output_interval=2.0e-5,
+        run=dict(name="blow_up", dimension=2, n_steps=400, dt=2.0e-6, output_interval=1.0e-5,
                  allow_unstable=True),
         sph=dict(search="position_code", density="continuity", h_factor=1.2),
         materials=[dict(id=1, model="elastic", reference_density=1000.0, bulk_modulus=1.0e5,
                         shear_modulus=0.5e5),
-                   dict(id=2, model="elastic", reference_density=1000.0, bulk_modulus=1.0e12,
-                        shear_modulus=0.5e12)],
+                   dict(id=2, model="elastic", reference_density=1000.0, bulk_modulus=3.0e8,
+                        shear_modulus=1.0e8)],
         particles=[dict(shape="rectangle", x_min=[0.0, 0.0], x_max=[0.01, 0.01], spacing=0.001,
                         density=1000.0, material=1),
-                   dict(shape="rectangle", x_min=[0.0, 0.1], x_max=[0.01, 0.11], spacing=0.001,
-                        density=1000.0, material=2, velocity=[0.0, 1.0])])
+                   dict(shape="rectangle", x_min=[0.0, 0.1], x_max=[0.01, 0.105], spacing=0.001,
+                        density=1000.0, material=2, velocity=[1.0, 0.0]),
+                   dict(shape="rectangle", x_min=[0.0, 0.105], x_max=[0.01, 0.11], spacing=0.001,
+                        density=1000.0, material=2, velocity=[-1.0, 0.0])])
     return case.write(folder / "blow_up.nml")
 
 

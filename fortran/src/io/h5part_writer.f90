@@ -38,16 +38,16 @@ module h5part_writer
     real(dp) :: phase_seconds(7) = 0.0_dp   !< wall-clock time of search, density, forces, update, output, total, stress
     integer :: counters(4) = 0     !< global searches, insertion sorts, radix sorts, wall returns
     integer :: ranks = 1           !< MPI ranks
-    !> per rank of an MPI run (ranks, 5): owned particles, halo particles, seconds of halo
+    !> per rank of an MPI run (ranks, 6): owned particles, halo particles, seconds of halo
     !> exchange, seconds of global searches (sort, migration, halo build), times the ranges
-    !> were cut
+    !> were cut, work (pairs + particles of the owned particles)
     real(dp), allocatable :: rank_load(:, :)
   end type run_record_t
 
   character(len=*), parameter :: counter_names(4) = [character(len=24) :: 'search_global', &
     'search_insertion_sorts', 'search_radix_sorts', 'wall_returns']
-  character(len=*), parameter :: rank_load_names(5) = [character(len=24) :: 'rank_particles', 'rank_halo', &
-    'rank_exchange_seconds', 'rank_migration_seconds', 'rank_cuts']
+  character(len=*), parameter :: rank_load_names(6) = [character(len=24) :: 'rank_particles', 'rank_halo', &
+    'rank_exchange_seconds', 'rank_migration_seconds', 'rank_cuts', 'rank_work']
   character(len=*), parameter :: phase_names(7) = [character(len=12) :: 'wall_search', 'wall_density', &
     'wall_forces', 'wall_update', 'wall_output', 'wall_total', 'wall_stress']
 

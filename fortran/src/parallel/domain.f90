@@ -1,8 +1,8 @@
 !> Domain decomposition of an MPI run over ranges of the position-code order (thesis Paper A's
 !> sort key: box code, then x within a box). Each rank owns one contiguous range of the global
 !> order; at every global search the ranges are cut again and particles migrate to their new
-!> owner. Each rank also holds copies (the halo) of the remote particles whose boxes lie within
-!> one territory radius (kappa h_max + skin) of its own boxes' bounding box, so every pair of an
+!> owner. Each rank also holds copies (the halo) of the remote particles within one territory
+!> radius (kappa h_max + skin) of the bounding box of its own particles, so every pair of an
 !> owned particle is in its own list until the next global search.
 !>
 !> Local storage is [halo from lower ranks][owned][halo from higher ranks]: the ranges are
@@ -19,7 +19,7 @@ module domain
   use particles, only: particles_t
   use particle_fields, only: allocate_like, particle_width, pack_particles, unpack_particles, reorder_particles
   use kernel, only: kernel_support
-  use position_code, only: make_grid, codes_on_grid, code_boxes, sort_codes, sort_insertion, sort_radix
+  use position_code, only: make_grid, codes_on_grid, sort_codes, sort_insertion, sort_radix
   use neighbour_search, only: search_state_t, search_settings_t, box_side, fastest, interval_for_speed
   implicit none
   private
@@ -126,7 +126,7 @@ contains
     owned_work = owned_work(order)
     call choose_cuts(dom, keys, owned_work)
     call migrate(p, keys, dom%cuts)
-    call build_halo(dom, p, keys, state%grid, kappa * h_max + settings%skin_factor * h_max)
+    call build_halo(dom, p, kappa * h_max + settings%skin_factor * h_max)
     if (allocated(state%codes)) deallocate (state%codes)
     allocate (state%codes(p%n))
     call codes_on_grid(p%x, state%grid, state%codes)
@@ -432,48 +432,50 @@ contains
     end do
   end function key_order
 
-  !> The halo: this rank's owned particles that each other rank needs (boxes within `radius`
-  !> of that rank's box bounding box), sent to it; what comes back is stored around the owned
-  !> particles in rank order.
-  subroutine build_halo(dom, p, keys, grid, radius)
-    use position_code, only: code_grid_t
+  !> The halo: this rank's owned particles that each other rank needs (within `radius` of the
+  !> bounding box of that rank's particles, coordinate by coordinate), sent to it; what comes
+  !> back is stored around the owned particles in rank order. A pair at distance <= radius has
+  !> every coordinate difference <= radius, so no pair of an owned particle is left out; the
+  !> box is widened by a few ulps of the coordinates for the rounding of the distance tests.
+  subroutine build_halo(dom, p, radius)
     type(domain_t), intent(inout) :: dom
     type(particles_t), intent(inout) :: p
-    type(keys_t), intent(in) :: keys
-    type(code_grid_t), intent(in) :: grid
     real(dp), intent(in) :: radius
-    integer(i8) :: bounds(6), b(3), reach
-    integer(i8), allocatable :: all_bounds(:, :)
+    real(dp) :: bounds(6), reach
+    real(dp), allocatable :: all_bounds(:, :), owned(:), send(:), received(:)
     integer, allocatable :: list(:)
-    integer :: k, r, n_ranks, me, n_owned, width, n_left, n_right
+    integer :: k, r, d, n_ranks, me, n_owned, width, n_left, n_right, dim
     logical, allocatable :: wanted(:)
     type(particles_t) :: local
-    real(dp), allocatable :: owned(:), send(:), received(:)
 
     n_ranks = comm_size()
     me = comm_rank() + 1
     n_owned = p%n
-    bounds(1:3) = huge(1_i8)
-    bounds(4:6) = -huge(1_i8)
-    do k = 1, n_owned
-      b = code_boxes(keys%code(k))
-      bounds(1:3) = min(bounds(1:3), b)
-      bounds(4:6) = max(bounds(4:6), b)
+    dim = p%dim
+    bounds(1:3) = huge(1.0_dp)
+    bounds(4:6) = -huge(1.0_dp)
+    do d = 1, dim
+      if (n_owned == 0) cycle
+      bounds(d) = minval(p%x(d, 1:n_owned))
+      bounds(3 + d) = maxval(p%x(d, 1:n_owned))
     end do
     call comm_allgather(bounds, all_bounds)
+    reach = radius
+    do d = 1, dim
+      if (n_owned > 0) reach = max(reach, radius + 64.0_dp * epsilon(1.0_dp) * maxval(abs(p%x(d, 1:n_owned))))
+    end do
+    reach = comm_max(reach)
     allocate (wanted(n_owned))
-    ! boxes a territory reaches, with room for the rounding of the box indices
-    reach = int(radius * (1.0_dp + 1.0e-9_dp) / grid%box, i8) + 1_i8
     if (allocated(dom%send_list)) deallocate (dom%send_list)
     allocate (dom%send_list(0))
     dom%send_counts = 0
     do r = 1, n_ranks
       if (r == me .or. all_bounds(1, r) > all_bounds(4, r)) cycle
       do k = 1, n_owned
-        b = code_boxes(keys%code(k))
-        wanted(k) = all(b >= all_bounds(1:3, r) - reach) .and. all(b <= all_bounds(4:6, r) + reach)
+        wanted(k) = all(p%x(1:dim, k) >= all_bounds(1:dim, r) - reach) .and. &
+          all(p%x(1:dim, k) <= all_bounds(4:3 + dim, r) + reach)
       end do
-      list = pack([(k, k = 1, n_owned)], wanted(1:n_owned))
+      list = pack([(k, k = 1, n_owned)], wanted)
       dom%send_list = [dom%send_list, list]
       dom%send_counts(r) = size(list)
     end do

@@ -718,11 +718,12 @@ contains
   !> Each rank's owned and halo particles and communication time, for the run record.
   subroutine gather_rank_load(sim)
     type(simulation_t), intent(inout) :: sim
-    real(dp), allocatable :: load(:, :)
+    real(dp), allocatable :: load(:, :), work(:)
 
+    work = particle_work(sim)
     call comm_allgather([real(sim%domain%last_owned - sim%domain%first_owned + 1, dp), &
       real(sim%domain%halo, dp), sim%domain%exchange_seconds, sim%domain%migration_seconds, &
-      real(sim%domain%rebalances, dp)], load)
+      real(sim%domain%rebalances, dp), sum(work(sim%domain%first_owned:sim%domain%last_owned))], load)
     sim%rank_load = transpose(load)
   end subroutine gather_rank_load
 
