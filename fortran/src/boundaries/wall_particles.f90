@@ -203,9 +203,10 @@ contains
     type(pair_list_t), intent(in) :: pairs
     type(particles_t), intent(inout) :: p
     integer, intent(out) :: moved   !< particles put back in this call
-    !> the places counted in `moved` (all by default; an MPI rank counts its own particles)
-    integer, intent(in), optional :: counted(2)
-    integer :: i, w, k, dim, worst, pass, count_range(2)
+    !> the particles counted in `moved` (all by default; an MPI rank counts its own particles)
+    logical, intent(in), optional :: counted(:)
+    integer :: i, w, k, dim, worst, pass
+    logical :: counts_all
     real(dp) :: offset(3), n(3), depth, deepest, lateral, approach
     ! round-off allowance on the cell's half-width (the lateral offset is a difference of squares):
     ! a particle just put back onto a floor is level with the side wall's cell edge to round-off
@@ -214,9 +215,8 @@ contains
     moved = 0
     if (.not. p%has_walls) return
     dim = p%dim
-    count_range = [1, p%n]
-    if (present(counted)) count_range = counted
-    !$omp parallel do default(none) shared(pairs, p, dim, count_range) private(i, w, k, worst, offset, n, depth, deepest, &
+    counts_all = .not. present(counted)
+    !$omp parallel do default(none) shared(pairs, p, dim, counts_all, counted) private(i, w, k, worst, offset, n, depth, deepest, &
     !$omp lateral, approach, pass) reduction(+:moved) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       if (p%ptype(i) /= type_real) cycle
@@ -236,7 +236,13 @@ contains
           worst = w
         end do
         if (worst == 0) exit
-        if (pass == 1 .and. i >= count_range(1) .and. i <= count_range(2)) moved = moved + 1
+        if (pass == 1) then
+          if (counts_all) then
+            moved = moved + 1
+          else if (counted(i)) then
+            moved = moved + 1
+          end if
+        end if
         n = wall_pair_normal(p, i, worst)
         p%x(1:dim, i) = p%x(1:dim, i) + deepest * n(1:dim)
         approach = dot_product(p%v(1:dim, i) - p%v(1:dim, worst), n(1:dim))

@@ -423,7 +423,7 @@ contains
     if (size(sim%case%walls) > 0) call reflect_escapers(sim%case%walls, sim%p%x, sim%p%v, sim%p%v_half)
     if (sim%p%has_walls) then
       if (sim%distributed) then
-        call keep_out_of_walls(sim%pairs, sim%p, moved, counted=[sim%domain%first_owned, sim%domain%last_owned])
+        call keep_out_of_walls(sim%pairs, sim%p, moved, counted=sim%domain%owned)
         moved = comm_sum(moved)
         call refresh_halo(sim)
       else
@@ -529,14 +529,14 @@ contains
     integer, intent(in) :: i
 
     owned = .true.
-    if (sim%distributed) owned = i >= sim%domain%first_owned .and. i <= sim%domain%last_owned
+    if (sim%distributed) owned = sim%domain%owned(i)
   end function owned
 
   integer function count_owned(sim, keep) result(n)
     type(simulation_t), intent(in) :: sim
     logical, intent(in) :: keep(:)
 
-    n = count(keep(sim%domain%first_owned:sim%domain%last_owned))
+    n = count(keep .and. sim%domain%owned)
   end function count_owned
 
   !> The particles of the run (on every rank of an MPI run).
@@ -721,9 +721,9 @@ contains
     real(dp), allocatable :: load(:, :), work(:)
 
     work = particle_work(sim)
-    call comm_allgather([real(sim%domain%last_owned - sim%domain%first_owned + 1, dp), &
+    call comm_allgather([real(count(sim%domain%owned), dp), &
       real(sim%domain%halo, dp), sim%domain%exchange_seconds, sim%domain%migration_seconds, &
-      real(sim%domain%rebalances, dp), sum(work(sim%domain%first_owned:sim%domain%last_owned))], load)
+      real(sim%domain%rebalances, dp), sum(work, mask=sim%domain%owned)], load)
     sim%rank_load = transpose(load)
   end subroutine gather_rank_load
 

@@ -157,9 +157,11 @@ module particle_fields
     procedure :: int1 => pack_int1
   end type packer_t
 
-  !> Writes a packed buffer's values into particles first..first+count-1.
+  !> Writes a packed buffer's values into particles first..first+count-1, or into the places
+  !> `list` when it is given.
   type, extends(field_visitor_t) :: unpacker_t
     integer :: first = 1, count = 0
+    integer, allocatable :: list(:)
     real(dp), allocatable :: buffer(:)
     integer :: used = 0
   contains
@@ -352,16 +354,19 @@ contains
     call move_alloc(packer%buffer, buffer)
   end subroutine pack_particles
 
-  !> The values `buffer` (from pack_particles of `count` particles) into places first.. of `p`.
-  subroutine unpack_particles(p, first, count, buffer)
+  !> The values `buffer` (from pack_particles of `count` particles) into places first.. of `p`,
+  !> or into places `list` (first is then ignored).
+  subroutine unpack_particles(p, first, count, buffer, list)
     type(particles_t), intent(inout) :: p
     integer, intent(in) :: first, count
     real(dp), intent(in) :: buffer(:)
+    integer, intent(in), optional :: list(:)
     type(unpacker_t) :: unpacker
 
     if (count == 0) return
     unpacker%first = first
     unpacker%count = count
+    if (present(list)) unpacker%list = list
     unpacker%buffer = buffer
     call visit_fields(p, unpacker, present_only=.true.)
   end subroutine unpack_particles
@@ -681,7 +686,11 @@ contains
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:)
     if (size(a) == 0) return
-    a(self%first:self%first + self%count - 1) = self%buffer(self%used + 1:self%used + self%count)
+    if (allocated(self%list)) then
+      a(self%list) = self%buffer(self%used + 1:self%used + self%count)
+    else
+      a(self%first:self%first + self%count - 1) = self%buffer(self%used + 1:self%used + self%count)
+    end if
     self%used = self%used + self%count
   end subroutine unpack_real1
 
@@ -692,8 +701,12 @@ contains
     integer :: m
     if (size(a, 2) == 0) return
     m = size(a, 1)
-    a(:, self%first:self%first + self%count - 1) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
-      [m, self%count])
+    if (allocated(self%list)) then
+      a(:, self%list) = reshape(self%buffer(self%used + 1:self%used + m * self%count), [m, self%count])
+    else
+      a(:, self%first:self%first + self%count - 1) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
+        [m, self%count])
+    end if
     self%used = self%used + m * self%count
   end subroutine unpack_real2
 
@@ -704,8 +717,13 @@ contains
     integer :: m
     if (size(a, 3) == 0) return
     m = size(a, 1) * size(a, 2)
-    a(:, :, self%first:self%first + self%count - 1) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
-      [size(a, 1), size(a, 2), self%count])
+    if (allocated(self%list)) then
+      a(:, :, self%list) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
+        [size(a, 1), size(a, 2), self%count])
+    else
+      a(:, :, self%first:self%first + self%count - 1) = reshape(self%buffer(self%used + 1:self%used + m * self%count), &
+        [size(a, 1), size(a, 2), self%count])
+    end if
     self%used = self%used + m * self%count
   end subroutine unpack_real3
 
@@ -714,7 +732,11 @@ contains
     type(field_info_t), intent(in) :: info
     integer, allocatable, intent(inout) :: a(:)
     if (size(a) == 0) return
-    a(self%first:self%first + self%count - 1) = nint(self%buffer(self%used + 1:self%used + self%count))
+    if (allocated(self%list)) then
+      a(self%list) = nint(self%buffer(self%used + 1:self%used + self%count))
+    else
+      a(self%first:self%first + self%count - 1) = nint(self%buffer(self%used + 1:self%used + self%count))
+    end if
     self%used = self%used + self%count
   end subroutine unpack_int1
 
