@@ -1,12 +1,11 @@
 """Benchmark: strong scaling of an MPI run on this machine, side by side in one run.
 
-Each case runs a fixed number of warm steps in three layouts: 1 rank of 1 thread, 2 ranks of
-1 thread (mpirun -np 2) and 1 rank of 2 threads, repeated and interleaved, best of the
-repeats. The step time is the solver's own (the run record's wall time less set-up, taken as
-the time of a run of 0 extra steps is not available, so the time of --warm steps is
-subtracted: t(steps) - t(warm)). The run record also gives each rank's seconds of halo
-exchange and of global searches (sort, migration, halo build), so the table splits the
-2-rank step into computation, halo exchange and migration.
+Each case runs in three layouts: 1 rank of 1 thread, 2 ranks of 1 thread (mpirun -np 2) and
+1 rank of 2 threads, repeated and interleaved, best of the repeats. The time of a step is the
+difference of the run records' wall times of a run of --warm + --steps steps and one of --warm
+steps, over --steps: set-up and the first steps cancel. The run record also gives each rank's
+seconds of halo exchange and of global searches (sort, migration, halo build), so the table
+splits the 2-rank step into computation, halo exchange and migration.
 
     python bench/mpi_scaling.py [--steps 100] [--warm 20] [--repeats 3] [--out bench/results]
 
@@ -49,8 +48,17 @@ def sphsim() -> str:
 
 
 def write_case(name: str, steps: int, folder: Path) -> Path:
+    """The case at the size of the comparison: the Taylor bar at 28 416 particles (the spacing of
+    bench/taylor_bar.py's largest bar), the silo at 0.025 m everywhere (about 21 500 rings)."""
     case = Case.from_file(ROOT / "cases" / CASES[name])
     case.sph["search"] = "position_code"
+    if name == "taylor_bar_3d":
+        volume = np.pi * 3.8e-3**2 * 25.4e-3
+        for group in case.particles:
+            group["spacing"] = (volume / 28135) ** (1.0 / 3.0)
+    else:
+        for group in case.particles:
+            group["spacing"] = 0.025
     case.run["n_steps"] = steps
     case.run["t_end"] = None
     case.run["output_interval"] = 0.0
