@@ -101,6 +101,20 @@ def test_shipped_case_is_bitwise_serial(tmp_path, name, steps, ranks):
     assert work.max() <= 1.25 * work.mean(), work
 
 
+@pytest.mark.parametrize("name, options", [
+    ("rubber_rings_2d.nml", {"xsph_epsilon": 0.3}),
+    ("rubber_rings_2d.nml", {"gradient_correction": "linear"}),
+    ("rubber_rings_2d.nml", {"density": "continuity", "density_filter_interval": 5}),
+    ("krieg_block_2d.nml", {"density": "summation"}),
+    ("taylor_bar_axisymmetric.nml", {"gradient_correction": "quadratic"}),
+    ("silo_axisymmetric.nml", {}),      # the reconstructed viscosity, graded rings, walls
+])
+def test_options_are_bitwise_serial(tmp_path, name, options):
+    case = Case.from_file(shipped(name, tmp_path, steps=40))
+    case.sph.update(options)
+    assert_same_as_serial(case.write(tmp_path / name), tmp_path, 3)
+
+
 @pytest.mark.parametrize("ranks", [2, 3])
 def test_lab_silo_through_its_opening_is_bitwise_serial(tmp_path, ranks):
     # the gate opens after 2 ms instead of 0.5 s, so the fill starts to leave through the

@@ -13,7 +13,7 @@ module pair_list
   use kinds, only: dp
   implicit none
   private
-  public :: pair_list_t, grow, set_rows
+  public :: pair_list_t, grow, set_rows, empty_rows
 
   type :: pair_list_t
     integer :: n = 0                      !< particles
@@ -63,6 +63,31 @@ contains
     if (.not. with_values .and. (fresh .or. pairs%has_values)) pairs%w = ieee_value(1.0_dp, ieee_signaling_nan)
     pairs%has_values = with_values
   end subroutine set_rows
+
+  !> Empty the rows of the particles where `keep` is false, keeping every other row as it is
+  !> (an MPI rank sums only its own particles' rows: its halo copies are refreshed from their
+  !> owners after each pass). Entries move forward in place.
+  subroutine empty_rows(pairs, keep)
+    type(pair_list_t), intent(inout) :: pairs
+    logical, intent(in) :: keep(:)
+    integer :: i, k, at, first, last
+
+    at = 1
+    do i = 1, pairs%n
+      first = pairs%start(i)
+      last = pairs%start(i + 1) - 1
+      pairs%start(i) = at
+      if (.not. keep(i)) cycle
+      do k = first, last
+        pairs%neighbour(at) = pairs%neighbour(k)
+        pairs%w(at) = pairs%w(k)
+        pairs%gradient_factor(at) = pairs%gradient_factor(k)
+        at = at + 1
+      end do
+    end do
+    pairs%start(pairs%n + 1) = at
+    pairs%n_entries = at - 1
+  end subroutine empty_rows
 
   !> Double an integer buffer, keeping its contents (row buffers of the searches).
   subroutine grow(buffer)

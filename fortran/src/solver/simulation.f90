@@ -14,7 +14,7 @@ module simulation
     field_present, group_strength, group_volumetric, group_walls
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
   use particle_setup, only: create_particles
-  use pair_list, only: pair_list_t
+  use pair_list, only: pair_list_t, empty_rows
   use neighbour_search, only: search_state_t, search_prepare, search_pairs, compare_with_direct, &
     check_global_search, search_position_code
   use comm, only: comm_active, comm_rank, comm_size, comm_min, comm_max, comm_sum, comm_any, comm_bcast_text, &
@@ -226,6 +226,8 @@ contains
     end if
     call search_pairs(sim%search, sim%case%sph%search, sim%p%x, sim%p%h, sim%pairs, &
       w_needed=kernel_values_needed(sim))
+    ! the halo's rows would only be summed to be overwritten by the owners' values
+    if (sim%distributed) call empty_rows(sim%pairs, sim%domain%owned)
   end subroutine find_neighbours
 
   !> Each particle's share of a step's work, for cutting an MPI run into ranges: its pairs in
