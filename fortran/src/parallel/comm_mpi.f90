@@ -95,38 +95,32 @@ contains
 
   real(dp) function min_real(value) result(out)
     real(dp), intent(in) :: value
-    out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_DOUBLE_PRECISION, MPI_MIN, MPI_COMM_WORLD)
+    out = reduce_real(value, MPI_MIN)
   end function min_real
-
-  integer function min_int(value) result(out)
-    integer, intent(in) :: value
-    out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER, MPI_MIN, MPI_COMM_WORLD)
-  end function min_int
 
   real(dp) function max_real(value) result(out)
     real(dp), intent(in) :: value
-    out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_DOUBLE_PRECISION, MPI_MAX, MPI_COMM_WORLD)
+    out = reduce_real(value, MPI_MAX)
   end function max_real
-
-  integer function max_int(value) result(out)
-    integer, intent(in) :: value
-    out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER, MPI_MAX, MPI_COMM_WORLD)
-  end function max_int
 
   real(dp) function sum_real(value) result(out)
     real(dp), intent(in) :: value
-    out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_DOUBLE_PRECISION, MPI_SUM, MPI_COMM_WORLD)
+    out = reduce_real(value, MPI_SUM)
   end function sum_real
+
+  integer function min_int(value) result(out)
+    integer, intent(in) :: value
+    out = reduce_int(value, MPI_MIN)
+  end function min_int
+
+  integer function max_int(value) result(out)
+    integer, intent(in) :: value
+    out = reduce_int(value, MPI_MAX)
+  end function max_int
 
   integer function sum_int(value) result(out)
     integer, intent(in) :: value
-    out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER, MPI_SUM, MPI_COMM_WORLD)
+    out = reduce_int(value, MPI_SUM)
   end function sum_int
 
   integer(i8) function sum_int8(value) result(out)
@@ -134,6 +128,21 @@ contains
     out = value
     if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER8, MPI_SUM, MPI_COMM_WORLD)
   end function sum_int8
+
+  !> `value` combined over every rank by `op` (one rank: the value itself).
+  real(dp) function reduce_real(value, op) result(out)
+    real(dp), intent(in) :: value
+    type(MPI_Op), intent(in) :: op
+    out = value
+    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_DOUBLE_PRECISION, op, MPI_COMM_WORLD)
+  end function reduce_real
+
+  integer function reduce_int(value, op) result(out)
+    integer, intent(in) :: value
+    type(MPI_Op), intent(in) :: op
+    out = value
+    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER, op, MPI_COMM_WORLD)
+  end function reduce_int
 
   logical function comm_any(value) result(out)
     logical, intent(in) :: value
