@@ -161,22 +161,25 @@ contains
     dom%migration_seconds = dom%migration_seconds + (comm_time() - t0)
   end subroutine domain_global_search
 
-  !> Copy every field of the halo particles from their owners again (after a pair pass wrote
-  !> the fields of every local particle, the halo's from incomplete rows).
-  subroutine domain_refresh(dom, p)
+  !> Copy the `selected` fields (particle_fields: field_selection) of the halo particles from
+  !> their owners again: the fields a pair pass wrote for every local particle, the halo's from
+  !> rows it does not have. Fields that only local updates write stay exact copies by
+  !> themselves (the same update of the same values).
+  subroutine domain_refresh(dom, p, selected)
     type(domain_t), intent(inout) :: dom
     type(particles_t), intent(inout) :: p
+    logical, intent(in) :: selected(:)
     real(dp), allocatable :: send(:), received(:)
     real(dp) :: t0
     integer :: width
 
     if (.not. comm_active()) return
     t0 = comm_time()
-    width = particle_width(p)
-    call pack_by_rank(p, dom%send_list, dom%send_counts, send)
+    width = particle_width(p, selected)
+    call pack_by_rank(p, dom%send_list, dom%send_counts, send, selected)
     allocate (received(width * sum(dom%receive_counts)))
     call comm_exchange(send, width * dom%send_counts, received, width * dom%receive_counts)
-    call unpack_by_rank(p, dom%receive_list, dom%receive_counts, received, width)
+    call unpack_by_rank(p, dom%receive_list, dom%receive_counts, received, width, selected)
     dom%refreshes = dom%refreshes + 1
     dom%exchange_seconds = dom%exchange_seconds + (comm_time() - t0)
   end subroutine domain_refresh
@@ -625,10 +628,11 @@ contains
 
   !> Unpack `buffer` (a packed block from each rank, counts(r) particles from rank r - 1) into
   !> the places `list`, rank by rank.
-  subroutine unpack_by_rank(p, list, counts, buffer, width)
+  subroutine unpack_by_rank(p, list, counts, buffer, width, selected)
     type(particles_t), intent(inout) :: p
     integer, intent(in) :: list(:), counts(:), width
     real(dp), intent(in) :: buffer(:)
+    logical, intent(in), optional :: selected(:)
     integer :: r, first, at
 
     first = 1
@@ -636,27 +640,28 @@ contains
     do r = 1, size(counts)
       if (counts(r) == 0) cycle
       call unpack_particles(p, 1, counts(r), buffer(at:at + width * counts(r) - 1), &
-        list=list(first:first + counts(r) - 1))
+        list=list(first:first + counts(r) - 1), selected=selected)
       first = first + counts(r)
       at = at + width * counts(r)
     end do
   end subroutine unpack_by_rank
 
   !> Pack the particles of `list`, rank by rank (counts(r) of them for rank r - 1).
-  subroutine pack_by_rank(p, list, counts, buffer)
+  subroutine pack_by_rank(p, list, counts, buffer, selected)
     type(particles_t), intent(inout) :: p
     integer, intent(in) :: list(:), counts(:)
     real(dp), allocatable, intent(out) :: buffer(:)
+    logical, intent(in), optional :: selected(:)
     real(dp), allocatable :: part(:)
     integer :: r, first, at, width
 
-    width = particle_width(p)
+    width = particle_width(p, selected)
     allocate (buffer(width * sum(counts)))
     first = 1
     at = 1
     do r = 1, size(counts)
       if (counts(r) == 0) cycle
-      call pack_particles(p, list(first:first + counts(r) - 1), part)
+      call pack_particles(p, list(first:first + counts(r) - 1), part, selected)
       buffer(at:at + size(part) - 1) = part
       first = first + counts(r)
       at = at + size(part)

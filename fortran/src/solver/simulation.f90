@@ -10,7 +10,7 @@ module simulation
   use case_reader, only: read_case
   use particles, only: particles_t, id_order, type_virtual, true_density
   use particle_fields, only: field_info_t, field_visitor_t, particle_field_table, reorder_particles, &
-    keep_particles, output_names, integer_output_names, readable_names, find_component, visit_field, &
+    keep_particles, output_names, integer_output_names, readable_names, find_component, visit_field, field_selection, &
     field_present, group_strength, group_volumetric, group_walls
   use wall_particles, only: update_wall_state, apply_wall_friction, keep_out_of_walls
   use particle_setup, only: create_particles
@@ -326,17 +326,20 @@ contains
       sim%p%rho_half = sim%p%rho
     case (density_continuity)
       if (sim%case%sph%density_filter_interval > 0) then
-        if (mod(sim%step, sim%case%sph%density_filter_interval) == 0 .and. sim%step > 0) &
+        if (mod(sim%step, sim%case%sph%density_filter_interval) == 0 .and. sim%step > 0) then
           call shepard_density(sim%pairs, sim%wall_pairs, sim%case%sph%kernel, sim%p)
+          call refresh_halo(sim, [character(len=24) :: 'rho', 'rho_half'])   ! read by continuity_rate
+        end if
       end if
       ! solids get the rate from the velocity-gradient pass below
       if (.not. sim%p%strength) call continuity_rate(sim%pairs, sim%wall_pairs, sim%p)
     end select
-    call refresh_halo(sim)
+    call refresh_halo(sim, [character(len=24) :: 'rho', 'rho_half', 'drho', 'hoop_factor'])
     call add_time(sim, phase_density, t0)
     call update_material_state(sim%case%materials, sim%p)
     call update_wall_state(sim%pairs, sim%case%run%gravity, sim%p)
-    if (sim%p%has_walls) call refresh_halo(sim)
+    if (sim%p%has_walls) call refresh_halo(sim, [character(len=24) :: 'rho', 'rho_half', 'p', 'c', 'stress', &
+      'stress_half', 'stress_rate', 'a', 'de', 'drho'])
     ! Solids on plain pairs (plain_pairs: Cartesian, no correction, no wall particles) sum the
     ! velocity gradient in the momentum sweep over the pairs, which reads the same pair data: the
     ! stress it uses is that of t_n either way (the rates change it only in the kick). The forces
@@ -348,7 +351,8 @@ contains
       if (.not. fused) then
         call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
           continuity=continuity, pair_sums_done=.false., p=sim%p)
-        call refresh_halo(sim)
+        call refresh_halo(sim, [character(len=24) :: 'grad_v', 'drho', 'grad_correction', 'correction_order', &
+          'hoop_factor'])
       end if
     end if
     call add_time(sim, phase_stress, t0)
@@ -358,7 +362,9 @@ contains
     if (fused) call velocity_gradient(sim%pairs, sim%wall_pairs, sim%case%sph%gradient_correction, &
       continuity=continuity, pair_sums_done=.true., p=sim%p)
     if (sim%p%strength) call stress_rates(sim%case%materials, sim%p)
-    call refresh_halo(sim)
+    call refresh_halo(sim, [character(len=24) :: 'a', 'de', 'drho', 'grad_v', 'grad_correction', &
+      'correction_order', 'hoop_factor', 'stress_rate', 'volume_strain_rate', 'contact_force', 'contact_normal', &
+      'contact_friction', 'contact_velocity'])
     call add_time(sim, phase_stress, t0)
     end if
     report = find_non_finite(sim%p)
@@ -412,7 +418,7 @@ contains
     if (sim%p%strength) call return_mapping(sim%case%materials, sim%p, kicked=.true.)
     if (sim%case%sph%xsph_epsilon > 0.0_dp) then
       call xsph_velocity(sim%pairs, sim%case%sph%xsph_epsilon, sim%p)
-      call refresh_halo(sim)
+      call refresh_halo(sim, [character(len=24) :: 'x_dot'])
       call drift(sim%p, dt, use_x_dot=.true.)
     else
       call drift(sim%p, dt, use_x_dot=.false.)
@@ -427,7 +433,7 @@ contains
       if (sim%distributed) then
         call keep_out_of_walls(sim%pairs, sim%p, moved, counted=sim%domain%owned)
         moved = comm_sum(moved)
-        call refresh_halo(sim)
+        call refresh_halo(sim, [character(len=24) :: 'x', 'v', 'v_half'])
       else
         call keep_out_of_walls(sim%pairs, sim%p, moved)
       end if
@@ -547,10 +553,12 @@ contains
     n = sim%n_total
   end function simulation_particle_count
 
-  !> Copy the halo particles' fields from their owners after a pair pass (MPI runs; domain).
-  subroutine refresh_halo(sim)
+  !> Copy the fields a pair pass wrote, `names`, of the halo particles from their owners (MPI
+  !> runs; domain). Each pass's list is the fields it assigns for every particle it visits.
+  subroutine refresh_halo(sim, names)
     type(simulation_t), intent(inout) :: sim
-    if (sim%distributed) call domain_refresh(sim%domain, sim%p)
+    character(len=*), intent(in) :: names(:)
+    if (sim%distributed) call domain_refresh(sim%domain, sim%p, field_selection(names))
   end subroutine refresh_halo
 
   !> Every rank of an MPI run ends up with the same error, or none: the error of the lowest

@@ -15,7 +15,7 @@ module particle_fields
   public :: field_info_t, field_visitor_t, particle_field_table, visit_field, visit_fields, field_present
   public :: allocate_particles, reorder_particles, keep_particles, output_names, integer_output_names
   public :: find_component, readable_names
-  public :: allocate_like, particle_width, pack_particles, unpack_particles
+  public :: allocate_like, particle_width, pack_particles, unpack_particles, field_selection
   public :: shape_dim, shape_history, rule_all, rule_dim, rule_stress
   public :: group_always, group_strength, group_artificial, group_corrected, group_volumetric, group_walls
 
@@ -277,18 +277,33 @@ contains
   end subroutine visit_field
 
   !> Visit every stored field; with `present_only`, only those particle set `p` has.
-  subroutine visit_fields(p, visitor, present_only)
+  subroutine visit_fields(p, visitor, present_only, selected)
     type(particles_t), intent(inout) :: p
     class(field_visitor_t), intent(inout) :: visitor
     logical, intent(in) :: present_only
+    logical, intent(in), optional :: selected(:)   !< per table entry: visit it (default all)
     integer :: k
 
     do k = 1, size(table)
       if (table(k)%derived) cycle
       if (present_only .and. .not. field_present(p, table(k))) cycle
+      if (present(selected)) then
+        if (.not. selected(k)) cycle
+      end if
       call visit_field(p, k, visitor)
     end do
   end subroutine visit_fields
+
+  !> The table entries named in `names` (a selection for pack_particles and unpack_particles).
+  function field_selection(names) result(selected)
+    character(len=*), intent(in) :: names(:)
+    logical :: selected(size(table))
+    integer :: k
+
+    do k = 1, size(table)
+      selected(k) = any(names == table(k)%name)
+    end do
+  end function field_selection
 
   !> The particle arrays of n particles: every field allocated, those the set does not have with
   !> zero particles (so they can be passed and looped over without a test). The flags are the
@@ -333,34 +348,38 @@ contains
 
   !> Values one particle has over all the fields its set stores (the packed size of a particle;
   !> from the fields' shapes, so an empty set has the same width as a full one).
-  integer function particle_width(p) result(width)
+  integer function particle_width(p, selected) result(width)
     type(particles_t), intent(inout) :: p
+    logical, intent(in), optional :: selected(:)
     type(width_counter_t) :: counter
 
-    call visit_fields(p, counter, present_only=.true.)
+    call visit_fields(p, counter, present_only=.true., selected=selected)
     width = counter%width
   end function particle_width
 
-  !> Every stored field of particles `list`, packed into `buffer` (particle_width values each).
-  subroutine pack_particles(p, list, buffer)
+  !> Every stored field (or the `selected` ones) of particles `list`, packed into `buffer`
+  !> (particle_width values each).
+  subroutine pack_particles(p, list, buffer, selected)
     type(particles_t), intent(inout) :: p
     integer, intent(in) :: list(:)
     real(dp), allocatable, intent(out) :: buffer(:)
+    logical, intent(in), optional :: selected(:)
     type(packer_t) :: packer
 
     packer%list = list
-    allocate (packer%buffer(particle_width(p) * size(list)))
-    call visit_fields(p, packer, present_only=.true.)
+    allocate (packer%buffer(particle_width(p, selected) * size(list)))
+    call visit_fields(p, packer, present_only=.true., selected=selected)
     call move_alloc(packer%buffer, buffer)
   end subroutine pack_particles
 
   !> The values `buffer` (from pack_particles of `count` particles) into places first.. of `p`,
   !> or into places `list` (first is then ignored).
-  subroutine unpack_particles(p, first, count, buffer, list)
+  subroutine unpack_particles(p, first, count, buffer, list, selected)
     type(particles_t), intent(inout) :: p
     integer, intent(in) :: first, count
     real(dp), intent(in) :: buffer(:)
     integer, intent(in), optional :: list(:)
+    logical, intent(in), optional :: selected(:)
     type(unpacker_t) :: unpacker
 
     if (count == 0) return
@@ -368,7 +387,7 @@ contains
     unpacker%count = count
     if (present(list)) unpacker%list = list
     unpacker%buffer = buffer
-    call visit_fields(p, unpacker, present_only=.true.)
+    call visit_fields(p, unpacker, present_only=.true., selected=selected)
   end subroutine unpack_particles
 
   !> Put old particle order(k) in place k, for every field (neighbours close in memory after a
