@@ -48,11 +48,11 @@ def mpi_env(threads=1):
     return env
 
 
-def run(case_path, out, ranks, timeout=900):
+def run(case_path, out, ranks, timeout=900, threads=1):
     command = [find_sphsim(), str(case_path), "-o", str(out), "-q"]
     if ranks > 1:
         command = ["mpirun", "-np", str(ranks)] + command
-    return subprocess.run(command, capture_output=True, text=True, env=mpi_env(), timeout=timeout)
+    return subprocess.run(command, capture_output=True, text=True, env=mpi_env(threads), timeout=timeout)
 
 
 def shipped(name, folder, steps=None, **changes):
@@ -218,6 +218,17 @@ def test_cases_that_cannot_be_split_are_refused(tmp_path):
     tiny.sph["search"] = "position_code"
     result = run(column(tmp_path), tmp_path / "c.h5", 30)
     assert result.returncode == 2 and "24 particles for 30 ranks" in result.stderr
+
+
+def test_threads_inside_ranks_are_bitwise_serial(tmp_path):
+    case = shipped("column_collapse_2d.nml", tmp_path, steps=40)
+    serial = run(case, tmp_path / "serial.h5", 1)
+    assert serial.returncode == 0, serial.stderr
+    hybrid = run(case, tmp_path / "hybrid.h5", 2, threads=2)
+    assert hybrid.returncode == 0, hybrid.stderr
+    assert compare(tmp_path / "serial.h5", tmp_path / "hybrid.h5", 0.0) == []
+    with h5py.File(tmp_path / "hybrid.h5") as f:
+        assert int(f["run"].attrs["threads"]) == 2 and int(f["run"].attrs["ranks"]) == 2
 
 
 def test_python_and_cli_launch_ranks(tmp_path):
