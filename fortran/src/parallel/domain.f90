@@ -25,7 +25,6 @@ module domain
   implicit none
   private
   public :: domain_t, domain_start, domain_global_search, domain_refresh, domain_gather, domain_after_keep
-  public :: domain_owned_count
 
   integer, parameter :: samples_per_rank = 64
 
@@ -45,7 +44,6 @@ module domain
     integer :: halo = 0                          !< halo particles held
     real(dp) :: exchange_seconds = 0.0_dp        !< halo refreshes
     real(dp) :: migration_seconds = 0.0_dp       !< global searches' sort, migration, halo build
-    integer :: refreshes = 0
     !> the cut keys of the Morton ranges: rank r owns the keys after cut r and up to cut r + 1
     type(keys_t) :: cuts
     logical :: has_cuts = .false.
@@ -85,11 +83,6 @@ contains
     dom%owned = pack(dom%owned, keep)
     dom%place = pack(dom%place, keep)
   end subroutine domain_after_keep
-
-  integer function domain_owned_count(dom) result(n)
-    type(domain_t), intent(in) :: dom
-    n = count(dom%owned)
-  end function domain_owned_count
 
   !> The global search of an MPI run: drop the halo, code the owned particles on the global
   !> grid and sort them, find every particle's place in the global serial order (by ranges of
@@ -180,7 +173,6 @@ contains
     allocate (received(width * sum(dom%receive_counts)))
     call comm_exchange(send, width * dom%send_counts, received, width * dom%receive_counts)
     call unpack_by_rank(p, dom%receive_list, dom%receive_counts, received, width, selected)
-    dom%refreshes = dom%refreshes + 1
     dom%exchange_seconds = dom%exchange_seconds + (comm_time() - t0)
   end subroutine domain_refresh
 
