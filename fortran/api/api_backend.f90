@@ -22,7 +22,7 @@ module api_backend
   use material_models, only: material_settings_t, material_point_update, model_traits, model_count, &
     model_elastic, model_von_mises, model_drucker_prager, model_krieg
   use material_traits, only: material_traits_t
-  use forces, only: limited_midpoint_approach
+  use viscosity, only: limited_midpoint_approach
   implicit none
   private
   public :: backend_create, backend_check_case, backend_advance, backend_finish, backend_info, backend_get_field

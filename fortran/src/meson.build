@@ -37,6 +37,8 @@ srcs += files(
   'materials/drucker_prager.f90',
   'materials/material_models.f90',
   'forces/linalg.f90',
+  'forces/viscosity.f90',
+  'forces/axisymmetric.f90',
   'forces/forces.f90',
   'forces/total_lagrangian.f90',
   'integrate/leapfrog.f90',

@@ -1,11 +1,13 @@
 !> The small dense algebra of the kernel-gradient corrections and the total-Lagrangian form:
 !> the quadratic polynomial basis and its least-squares gradient weights, moment matrices, and
-!> the inverses of 3 x 3 and up to 9 x 9 matrices.
+!> the inverses of 3 x 3 and up to 9 x 9 matrices, and a symmetric tensor freed of its shear on
+!> a plane.
 module linalg
   use kinds, only: dp
   implicit none
   private
   public :: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert
+  public :: drop_shear
 
 contains
 
@@ -132,5 +134,28 @@ contains
       end if
     end select
   end subroutine invert
+
+  !> Free slip on a wall plane of normal n: remove the shear part of the pair bracket on that
+  !> plane, B <- B - (tau n^T + n tau^T) with tau = B n - (n.B.n) n, so the wall carries no shear
+  !> traction; the normal stresses along the wall still complete the kernel support.
+  pure subroutine drop_shear(bracket, normal)
+    real(dp), intent(inout) :: bracket(6)
+    real(dp), intent(in) :: normal(3)
+    real(dp) :: b(3, 3), n(3), tau(3)
+    integer :: a, c
+
+    n = normal
+    b = reshape([bracket(1), bracket(4), bracket(6), bracket(4), bracket(2), bracket(5), bracket(6), &
+      bracket(5), bracket(3)], [3, 3])
+    tau = matmul(b, n)
+    tau = tau - dot_product(n, tau) * n
+    do c = 1, 3
+      do a = 1, 3
+        b(a, c) = b(a, c) - tau(a) * n(c) - n(a) * tau(c)
+      end do
+    end do
+    bracket = [b(1, 1), b(2, 2), b(3, 3), b(1, 2), b(2, 3), b(3, 1)]
+  end subroutine drop_shear
+
 
 end module linalg

@@ -23,7 +23,7 @@ module total_lagrangian
   use pair_list, only: pair_list_t
   use particles, only: particles_t
   use stress_tensor, only: to_voigt
-  use forces, only: monaghan_viscosity
+  use viscosity, only: monaghan_viscosity
   use linalg, only: basis_size, quadratic_basis, quadratic_gradient, add_outer, invert_general, invert
   implicit none
   private

@@ -23,7 +23,8 @@ module simulation
   use density, only: summation_density, continuity_rate, shepard_density
   use material_models, only: update_material_state, stress_rates, return_mapping
   use forces, only: momentum_and_energy, xsph_velocity, velocity_gradient, compute_artificial_stress, &
-    plain_pairs, reconstructed_viscosity
+    plain_pairs
+  use viscosity, only: reconstructed_viscosity
   use total_lagrangian, only: reference_state_t, reference_init, reference_rates
   use mirror_walls, only: wall_pairs_t, build_wall_pairs, reflect_escapers
   use stress_tensor, only: von_mises_stress
