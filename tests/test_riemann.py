@@ -31,33 +31,28 @@ TORO2_LEFT, TORO2_RIGHT = (1.0, -2.0, 0.4), (1.0, 2.0, 0.4)
 TORO3_LEFT, TORO3_RIGHT = (1.0, 0.0, 1000.0), (1.0, 0.0, 0.01)
 
 
-# 1. Liu & Liu shock tube -----------------------------------------------------
+# 1. Liu & Liu and Sod shock tubes: star states (p*, u*, rho*_L, rho*_R) ------
 
-def test_liu_shock_tube_star_state():
-    p, u, rho_l, rho_r = star_state(LIU_LEFT, LIU_RIGHT, GAMMA)
+@pytest.mark.parametrize("left, right, expected", [
+    pytest.param(LIU_LEFT, LIU_RIGHT, (0.42935, 0.67310, 0.54666, 0.45733), id="liu_shock_tube"),
+    pytest.param(SOD_LEFT, SOD_RIGHT, (0.30313, 0.92745, 0.42632, 0.26557), id="sod"),
+])
+def test_star_state(left, right, expected):
+    p, u, rho_l, rho_r = star_state(left, right, GAMMA)
     rel = 2e-4
-    assert p == pytest.approx(0.42935, rel=rel)
-    assert u == pytest.approx(0.67310, rel=rel)
-    assert rho_l == pytest.approx(0.54666, rel=rel)
-    assert rho_r == pytest.approx(0.45733, rel=rel)
+    assert p == pytest.approx(expected[0], rel=rel)
+    assert u == pytest.approx(expected[1], rel=rel)
+    assert rho_l == pytest.approx(expected[2], rel=rel)
+    assert rho_r == pytest.approx(expected[3], rel=rel)
 
+
+# 2. Liu & Liu and Sod shock tubes: wave positions ----------------------------
 
 def test_liu_shock_tube_wave_positions():
     waves = wave_positions(0.2, LIU_LEFT, LIU_RIGHT, GAMMA, x0=0.0)
     assert {"left_head", "left_tail", "contact", "right_shock"} == set(waves)
     assert waves["contact"] == pytest.approx(0.1346, abs=5e-4)
     assert waves["right_shock"] == pytest.approx(0.2969, abs=5e-4)
-
-
-# 2. Sod ---------------------------------------------------------------------
-
-def test_sod_star_state():
-    p, u, rho_l, rho_r = star_state(SOD_LEFT, SOD_RIGHT, GAMMA)
-    rel = 2e-4
-    assert p == pytest.approx(0.30313, rel=rel)
-    assert u == pytest.approx(0.92745, rel=rel)
-    assert rho_l == pytest.approx(0.42632, rel=rel)
-    assert rho_r == pytest.approx(0.26557, rel=rel)
 
 
 def test_sod_wave_positions():
