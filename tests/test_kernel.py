@@ -15,6 +15,13 @@ def kernel(api, name, dim, r, h):
     return w, dwdr
 
 
+def pair_sample(name, seed, n):
+    """n pairs for the row routines: smoothing lengths over a factor of 3 and distances from 0
+    (coincident) to just past the support, q in [0, 1.1 kappa]."""
+    h = np.random.default_rng(seed).uniform(0.5, 1.5, n)
+    return h, h * np.linspace(0.0, 1.1 * KERNELS[name], n)
+
+
 def test_wrapper_returns_double_precision(api):
     # W(0) of the 1D cubic spline is 2/3 / h: a float32 mapping would give 0.6666666865.
     w, dwdr, status = api.api_kernel("cubic_spline", 1, 0.0, 1.0)
@@ -88,9 +95,7 @@ def test_pair_row_matches_the_kernel(api, name, dim):
     # The pair lists' kernel values (one routine a row of pairs, its own arithmetic for the
     # cubic spline) agree with the kernel function: W and (dW/dr)/r to 1e-13 relative, over
     # q in [0, 2.2] and smoothing lengths over a factor of 3; coincident pairs get a zero gradient.
-    rng = np.random.default_rng(7)
-    h = rng.uniform(0.5, 1.5, 400)
-    r = h * np.linspace(0.0, 1.1 * KERNELS[name], 400)
+    h, r = pair_sample(name, seed=7, n=400)
     w, factor, status = api.api_pair_kernel_row(name, dim, r, h)
     assert status == 0
     for k in range(0, 400, 7):
@@ -110,9 +115,7 @@ def test_pair_row_matches_the_kernel(api, name, dim):
 def test_gradient_row_gives_the_pair_rows_gradients(api, name, dim):
     # Pair lists that store no W (a run whose sums read only gradients) take their gradient
     # factors from a second row routine: bit for bit those of the full row, zero at r = 0.
-    rng = np.random.default_rng(11)
-    h = rng.uniform(0.5, 1.5, 300)
-    r = h * np.linspace(0.0, 1.1 * KERNELS[name], 300)
+    h, r = pair_sample(name, seed=11, n=300)
     _, factor, status = api.api_pair_kernel_row(name, dim, r, h)
     assert status == 0
     gradient_only, status = api.api_pair_gradient_row(name, dim, r, h)
