@@ -15,11 +15,14 @@ def kernel(api, name, dim, r, h):
     return w, dwdr
 
 
-def pair_sample(name, seed, n):
-    """n pairs for the row routines: smoothing lengths over a factor of 3 and distances from 0
-    (coincident) to just past the support, q in [0, 1.1 kappa]."""
+def pair_row(api, name, dim, seed, n):
+    """h, r and the full pair row's W and (dW/dr)/r for n pairs: smoothing lengths over a factor
+    of 3 and distances from 0 (coincident) to just past the support, q in [0, 1.1 kappa]."""
     h = np.random.default_rng(seed).uniform(0.5, 1.5, n)
-    return h, h * np.linspace(0.0, 1.1 * KERNELS[name], n)
+    r = h * np.linspace(0.0, 1.1 * KERNELS[name], n)
+    w, factor, status = api.api_pair_kernel_row(name, dim, r, h)
+    assert status == 0
+    return h, r, w, factor
 
 
 def test_wrapper_returns_double_precision(api):
@@ -95,9 +98,7 @@ def test_pair_row_matches_the_kernel(api, name, dim):
     # The pair lists' kernel values (one routine a row of pairs, its own arithmetic for the
     # cubic spline) agree with the kernel function: W and (dW/dr)/r to 1e-13 relative, over
     # q in [0, 2.2] and smoothing lengths over a factor of 3; coincident pairs get a zero gradient.
-    h, r = pair_sample(name, seed=7, n=400)
-    w, factor, status = api.api_pair_kernel_row(name, dim, r, h)
-    assert status == 0
+    h, r, w, factor = pair_row(api, name, dim, seed=7, n=400)
     for k in range(0, 400, 7):
         w_ref, dwdr_ref = kernel(api, name, dim, [r[k]], h[k])
         scale = kernel(api, name, dim, [0.0], h[k])[0][0]
@@ -115,9 +116,7 @@ def test_pair_row_matches_the_kernel(api, name, dim):
 def test_gradient_row_gives_the_pair_rows_gradients(api, name, dim):
     # Pair lists that store no W (a run whose sums read only gradients) take their gradient
     # factors from a second row routine: bit for bit those of the full row, zero at r = 0.
-    h, r = pair_sample(name, seed=11, n=300)
-    _, factor, status = api.api_pair_kernel_row(name, dim, r, h)
-    assert status == 0
+    h, r, _, factor = pair_row(api, name, dim, seed=11, n=300)
     gradient_only, status = api.api_pair_gradient_row(name, dim, r, h)
     assert status == 0
     assert np.array_equal(gradient_only, factor)
