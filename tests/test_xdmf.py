@@ -84,6 +84,12 @@ class Sidecar:
     def close(self):
         self.reader.__exit__()
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
 
 def load(h5_path):
     """Times, frames and dimension of a results file, read and closed again: h5py refuses to
@@ -91,6 +97,12 @@ def load(h5_path):
     locking, meshio with)."""
     with pf.Results(h5_path) as results:
         return results.times, list(results), results.dimension
+
+
+def run_frames(case, out):
+    """Run case into the results file out and return its frames (the file closed again)."""
+    pf.run(case, out=out).close()
+    return load(out)[1]
 
 
 def check_layout(h5_path):
@@ -145,8 +157,7 @@ def test_sphsim_writes_a_sidecar_meshio_reads(tmp_path, cases):
     shutil.copy(xdmf_path(out), moved / "shock.xmf")
     times, frames, _ = load(out)
     first, last = frames[0], frames[-1]
-    sidecar = Sidecar(moved / "shock.xmf")
-    try:
+    with Sidecar(moved / "shock.xmf") as sidecar:
         assert sidecar.reader.num_steps == len(frames)
         assert [sidecar.time(k) for k in range(len(frames))] == list(times)
         assert np.array_equal(sidecar.points(0), np.stack([first["x"], first["y"]], axis=1))
@@ -154,42 +165,32 @@ def test_sphsim_writes_a_sidecar_meshio_reads(tmp_path, cases):
         assert np.array_equal(sidecar.attribute(len(frames) - 1, "id"), last["id"])
         velocity = sidecar.attribute(len(frames) - 1, "velocity")
         assert np.array_equal(velocity, np.stack([last["vx"], last["vy"]], axis=1))
-    finally:
-        sidecar.close()
 
 
 def test_changing_particle_count_in_1d(tmp_path):
     out = tmp_path / "drain.h5"
-    pf.run(draining_line(), out=out).close()
-    _, frames, _ = load(out)
+    frames = run_frames(draining_line(), out)
     counts = [frame["x"].shape[0] for frame in frames]
     assert counts[0] == 50 and counts[-1] < counts[0]          # particles did leave
     assert check_layout(out) == len(frames)
-    sidecar = Sidecar(xdmf_path(out))
-    try:
+    with Sidecar(xdmf_path(out)) as sidecar:
         for k, frame in enumerate(frames):
             points = sidecar.points(k)
             assert points.shape == (counts[k], 2)
             assert np.array_equal(points[:, 0], frame["x"])
             assert np.all(points[:, 1] == 0.0)                  # 1D: y = x - x
             assert np.array_equal(sidecar.attribute(k, "rho"), frame["rho"])
-    finally:
-        sidecar.close()
 
 
 def test_3d_geometry_and_velocity(tmp_path):
     out = tmp_path / "box3.h5"
-    pf.run(gas_box(), out=out).close()
-    _, frames, _ = load(out)
+    frames = run_frames(gas_box(), out)
     assert check_layout(out) == len(frames) >= 2
     last = frames[-1]
-    sidecar = Sidecar(xdmf_path(out))
-    try:
+    with Sidecar(xdmf_path(out)) as sidecar:
         assert np.array_equal(sidecar.points(len(frames) - 1), np.stack([last["x"], last["y"], last["z"]], 1))
         assert np.array_equal(sidecar.attribute(len(frames) - 1, "velocity"),
                               np.stack([last["vx"], last["vy"], last["vz"]], axis=1))
-    finally:
-        sidecar.close()
 
 
 def elastic_block(dim):
@@ -210,8 +211,7 @@ def elastic_block(dim):
 @pytest.mark.parametrize("dim", [2, 3])
 def test_stress_is_a_tensor6_of_the_cauchy_stress(tmp_path, dim):
     out = tmp_path / f"block{dim}.h5"
-    pf.run(elastic_block(dim), out=out).close()
-    _, frames, _ = load(out)
+    frames = run_frames(elastic_block(dim), out)
     assert check_layout(out) == len(frames)
     last = frames[-1]
     assert np.abs(last["p"]).max() > 0 and np.abs(last["sxy"]).max() > 0
@@ -223,11 +223,8 @@ def test_stress_is_a_tensor6_of_the_cauchy_stress(tmp_path, dim):
     root = ET.parse(xdmf_path(out)).getroot()
     stress = [a for a in root.iter("Attribute") if a.get("Name") == "stress"]
     assert len(stress) == len(frames) and all(a.get("AttributeType") == "Tensor6" for a in stress)
-    sidecar = Sidecar(xdmf_path(out))
-    try:
+    with Sidecar(xdmf_path(out)) as sidecar:
         assert np.array_equal(sidecar.attribute(len(frames) - 1, "stress"), expected)
-    finally:
-        sidecar.close()
 
 
 @pytest.mark.parametrize("make_case", [draining_line, gas_box, lambda: elastic_block(2),
@@ -271,9 +268,6 @@ def test_failed_run_keeps_a_valid_sidecar(tmp_path):
         assert results.run_info["frames"] == frames
         last = results.frame(-1)
     assert check_layout(out) == frames
-    sidecar = Sidecar(xdmf_path(out))
-    try:
+    with Sidecar(xdmf_path(out)) as sidecar:
         assert sidecar.reader.num_steps == frames
         assert np.array_equal(sidecar.attribute(frames - 1, "rho"), last["rho"])
-    finally:
-        sidecar.close()
