@@ -142,6 +142,27 @@ def _keep_wall_layers(case: Case, factor: float) -> None:
         group["x_min"], group["x_max"] = x_min, x_max
 
 
+#: The families of an accuracy study that swap one &sph setting at spacing factor ``at``: the
+#: setting, its choices, the solver's default for it, and a choice's label on the chart.
+_SPH_FAMILIES = (
+    ("kernel", KERNELS, "cubic_spline", lambda kernel: kernel.replace("_spline", "")),
+    ("density", DENSITY_FORMS, "summation", str),
+    ("search", SEARCHES, "direct", lambda search: search.replace("_", " ")),
+)
+
+
+def _set_sph_choice(case: Case, family: str, choice: str) -> None:
+    """Set ``case.sph[family] = choice`` and drop the settings the variant must not carry over:
+    the density filter interval on a switch to continuity density, and the position code's
+    box, skin and sort on a switch to any other search."""
+    case.sph[family] = choice
+    if family == "density" and choice == "continuity":
+        case.sph.pop("density_filter_interval", None)
+    if family == "search" and choice != "position_code":
+        for key in ("search_box", "search_skin", "search_sort"):
+            case.sph.pop(key, None)
+
+
 def _level_name(factor: float) -> str:
     return "base" if factor == 1.0 else f"dx{factor:g}"
 
@@ -170,35 +191,16 @@ def accuracy_speed_variants(case_path, levels=None, at: float = 1.0, families=No
                                refined(factor, _level_name(factor)), name, {"spacing_factor": factor}))
     anchor = refined(at, "anchor")
     suffix = "" if at == 1.0 else f"_{_level_name(at)}"
-    if "kernel" in families:
-        current = base.sph.get("kernel", "cubic_spline")
-        for kernel in KERNELS:
-            if kernel != current:
+    for family, choices, default, label in _SPH_FAMILIES:
+        if family not in families:
+            continue
+        current = base.sph.get(family, default)
+        for choice in choices:
+            if choice != current:
                 case = anchor.copy()
-                case.sph["kernel"] = kernel
-                out.append(Variant(f"{name}/kernel_{kernel}{suffix}", "kernel", kernel.replace("_spline", ""),
-                                   case, name, {"kernel": kernel, "spacing_factor": at}))
-    if "density" in families:
-        current = base.sph.get("density", "summation")
-        for form in DENSITY_FORMS:
-            if form != current:
-                case = anchor.copy()
-                case.sph["density"] = form
-                if form == "continuity":
-                    case.sph.pop("density_filter_interval", None)
-                out.append(Variant(f"{name}/density_{form}{suffix}", "density", form, case, name,
-                                   {"density": form, "spacing_factor": at}))
-    if "search" in families:
-        current = base.sph.get("search", "direct")
-        for search in SEARCHES:
-            if search != current:
-                case = anchor.copy()
-                case.sph["search"] = search
-                for key in ("search_box", "search_skin", "search_sort"):
-                    if search != "position_code":
-                        case.sph.pop(key, None)
-                out.append(Variant(f"{name}/search_{search}{suffix}", "search", search.replace("_", " "),
-                                   case, name, {"search": search, "spacing_factor": at}))
+                _set_sph_choice(case, family, choice)
+                out.append(Variant(f"{name}/{family}_{choice}{suffix}", family, label(choice), case, name,
+                                   {family: choice, "spacing_factor": at}))
     if not any(v.name == f"{name}/base" for v in out):   # the case as shipped is always a point
         out.insert(0, Variant(f"{name}/base", "resolution", "dx x1", base.copy(), name, {"spacing_factor": 1.0}))
     return out
