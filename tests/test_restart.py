@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import CASES, find_sphsim, run_sphsim
+from conftest import CASES, find_sphsim, floor_wall, run_sphsim
 from pysph_fortran.case import Case
 
 DX = 0.005
@@ -59,18 +59,7 @@ def hopper_case(path, t_end=0.15, n_steps=None, search="position_code"):
 /
 """
     for x0, x1, opens in [(-0.05, 0.02, 0.0), (0.08, 0.15, 0.0), (0.02, 0.08, 0.03)]:
-        text += f"""&particles
-  shape = 'rectangle'
-  x_min = {x0}, {-3 * DX}
-  x_max = {x1}, 0.0
-  spacing = {DX}
-  density = 2000.0
-  wall = .true.
-  wall_normal = 0, 1
-  friction = 0.3
-{f'  open_time = {opens}' if opens else ''}
-/
-"""
+        text += floor_wall(x0, x1, DX, 2000.0, 0.3, open_time=opens)
     path.write_text(text)
     return path
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import floor_wall
 from pysph_fortran import Results, run
 
 G = 9.81
@@ -55,20 +56,7 @@ def block_case(tmp_path, name, gravity, friction, t_end, floor_velocity=0.0, gat
         # a gate under the block (opening at gate_time) between two fixed floor parts
         floors = [(-0.1, -0.02, 0.0), (0.12, 0.6, 0.0), (-0.02, 0.12, gate_time)]
     for x0, x1, opens in floors:
-        text += f"""&particles
-  shape = 'rectangle'
-  x_min = {x0}, {-3 * DX}
-  x_max = {x1}, 0.0
-  spacing = {DX}
-  density = 1000.0
-  wall = .true.
-  wall_normal = 0, 1
-  friction = {friction}
-  velocity = {floor_velocity}, 0
-"""
-        if opens > 0:
-            text += f"  open_time = {opens}\n"
-        text += "/\n"
+        text += floor_wall(x0, x1, DX, 1000.0, friction, velocity=floor_velocity, open_time=opens)
     path = tmp_path / f"{name}.nml"
     path.write_text(text)
     return path
