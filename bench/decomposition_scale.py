@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from _output import label, pyplot, save, write_results
+
 HERE = Path(__file__).resolve().parent
 H_FACTOR, KAPPA, SKIN = 1.2, 2.0, 0.3        # the shipped 3D cases: h = 1.2 dx, cubic spline
 RADIUS = (KAPPA + SKIN) * H_FACTOR           # territory radius and box side, in spacings
@@ -143,9 +145,7 @@ def project(per_particle_step_s: float) -> dict:
 
 
 def plot(result: dict, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for key, entry in result["sets"].items():
@@ -155,12 +155,9 @@ def plot(result: dict, path: Path) -> None:
     entry = next(iter(result["sets"].values()))["morton"]
     ps = sorted(int(p) for p in entry)
     ax.loglog(ps, [entry[p]["ideal_cubic_fraction"] for p in ps], "k--", label="ideal cubes (first set)")
-    ax.set_xlabel("ranks")
-    ax.set_ylabel("halo / owned particles")
-    ax.set_title("Halo of Morton ranges and of position-code ranges against cubes")
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    label(ax, "ranks", "halo / owned particles", "Halo of Morton ranges and of position-code ranges against cubes",
+          fontsize=6)
+    save(fig, path)
 
 
 def main() -> None:
@@ -194,10 +191,8 @@ def main() -> None:
                          "refreshes_per_step": REFRESHES_PER_STEP, "network": NETWORK,
                          "per_particle_step_s": per_particle},
               "sets": table, "projection_3d_silo_0025": projection}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "decomposition_scale.json").write_text(json.dumps(result, indent=2) + "\n")
-    plot(result, args.out / "decomposition_scale.png")
-    print(f"wrote {args.out / 'decomposition_scale.json'}")
+    table, _ = write_results(args.out, "decomposition_scale", result, plot)
+    print(f"wrote {table}")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ slower than 1 rank with 2 threads. Writes mpi_scaling.json and mpi_scaling.png.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import shutil
@@ -34,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from pysph_fortran.case import Case  # noqa: E402
 from pysph_fortran.launch import OPEN_MPI_DEFAULTS, build_info  # noqa: E402
+from _output import pyplot, save, write_results  # noqa: E402
 
 CASES = {
     "taylor_bar_3d": "taylor_bar_3d.nml",
@@ -118,9 +118,7 @@ def measure(name: str, steps: int, warm: int, repeats: int, folder: Path) -> dic
 
 
 def plot(results: dict, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 4))
     names = list(results["cases"])
@@ -139,8 +137,7 @@ def plot(results: dict, path: Path) -> None:
     ax.set_ylabel("ms per step")
     ax.set_title("Strong scaling on this machine (best of repeats)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save(fig, path)
 
 
 def main() -> None:
@@ -163,10 +160,8 @@ def main() -> None:
             print(f"{name}: " + ", ".join(f"{k} {1e3 * v['step_seconds']:.2f} ms" for k, v in c["layouts"].items()) +
                   f"; efficiency {100 * c['efficiency_2_ranks']:.0f} %, 2 ranks / 2 threads "
                   f"{c['ranks_over_threads']:.2f}", flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "mpi_scaling.json").write_text(json.dumps(results, indent=2) + "\n")
-    plot(results, args.out / "mpi_scaling.png")
-    print(f"wrote {args.out / 'mpi_scaling.json'} and {args.out / 'mpi_scaling.png'}")
+    table, image = write_results(args.out, "mpi_scaling", results, plot)
+    print(f"wrote {table} and {image}")
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ HERE = Path(__file__).resolve().parent
 CASES = HERE.parent / "cases"
 sys.path.insert(0, str(CASES))
 import make_oscillating_plate as plate  # noqa: E402
+from _output import label, pyplot, save  # noqa: E402
 
 THEORY_PERIOD = 0.2541
 
@@ -145,9 +146,7 @@ def run(across, correction, folder, formulation="total_lagrangian"):
 
 
 def plot(data, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for formulation, style, name in (("updated", "--", "updated, artificial stress"), ("total_lagrangian", "-",
@@ -162,12 +161,9 @@ def plot(data, path):
                         label=f"{name}, {shown}")
     ax.axhline(THEORY_PERIOD, color="k", ls="--", lw=1, label="thin-plate theory 0.2541 s")
     ax.axhline(data["fem_period"], color="grey", ls=":", lw=1.5, label=f"plane-strain FE {data['fem_period']:.4f} s")
-    ax.set_xlabel("particles across the thickness")
-    ax.set_ylabel("period (s)")
-    ax.set_title("Oscillating plate (Gray et al. 2001), V_f = 0.01")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    label(ax, "particles across the thickness", "period (s)", "Oscillating plate (Gray et al. 2001), V_f = 0.01",
+          fontsize=8)
+    save(fig, path)
 
 
 def main():

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from _output import label, pyplot, save
+
 HERE = Path(__file__).resolve().parent
 CASE = HERE.parent / "cases" / "taylor_bar_3d.nml"
 TABLE2 = {2203: 0.22, 4636: 0.49, 10503: 1.11, 28135: 3.42}   # thesis s/step, position code
@@ -103,26 +105,19 @@ def accuracy(out_folder, threads=2):
 def plot_accuracy(result, path):
     """L/L0 and R/R0 against particles across the diameter, with the reference band and the
     independent SPH code's values (docs/validation.md)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     across = [r["across"] for r in result["runs"]]
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
     left.plot(across, [r["L_over_L0"] for r in result["runs"]], "o-", label="pysph-fortran")
     left.plot([8, 16, 24], [0.785, 0.771, 0.762], "s--", label="independent SPH code")
     left.axhspan(0.74, 0.78, color="0.85", label="target band 0.74-0.78")
-    left.set_xlabel("particles across the diameter")
-    left.set_ylabel("final length L/L0")
-    left.legend(fontsize=8)
+    label(left, "particles across the diameter", "final length L/L0", fontsize=8)
     right.plot(across, [r["R_over_R0"] for r in result["runs"]], "o-", label="pysph-fortran")
     right.plot([8, 16, 24], [1.65, 1.88, 1.98], "s--", label="independent SPH code")
-    right.set_xlabel("particles across the diameter")
-    right.set_ylabel("final foot radius R/R0")
-    right.legend(fontsize=8)
+    label(right, "particles across the diameter", "final foot radius R/R0", fontsize=8)
     fig.suptitle("Taylor bar, 220 m/s, von Mises steel: convergence with resolution")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save(fig, path)
 
 
 def main(argv=None):
@@ -191,9 +186,7 @@ def _cpu_name():
 
 
 def _plot(rows, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5))
     for threads, hatch in ((1, ""), (2, "//")):
@@ -211,16 +204,10 @@ def _plot(rows, path):
                       label=f"Python SPH framework, {threads} thread{'s' if threads > 1 else ''}")
     nodes = [r["nodes"] for r in rows if r["threads"] == 1]
     left.set_xticks(np.arange(len(nodes)) + 0.2, [str(n) for n in nodes])
-    left.set_xlabel("particles (left bar 1 thread, hatched 2 threads)")
-    left.set_ylabel("ms per time step")
-    left.set_title("Taylor bar: time per step by phase")
-    left.legend()
-    right.set_xlabel("particles")
-    right.set_ylabel("us per particle-step")
-    right.set_title("cost per particle-step")
-    right.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    label(left, "particles (left bar 1 thread, hatched 2 threads)", "ms per time step",
+          "Taylor bar: time per step by phase")
+    label(right, "particles", "us per particle-step", "cost per particle-step", fontsize=8)
+    save(fig, path)
 
 
 if __name__ == "__main__":
