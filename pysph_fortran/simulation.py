@@ -30,6 +30,9 @@ __all__ = ["Simulation", "run"]
 _INTEGER_FIELDS = ("id", "type", "material")
 #: Fields the solver gives on request but does not write to the results (accelerations).
 _ACCELERATIONS = ("ax", "ay", "az")
+#: Solids, also on request only: the velocity gradient L_ab = dv_a/dx_b of the last evaluation
+#: (the one the stress rates used), all nine components in any dimension.
+_VELOCITY_GRADIENT = tuple(f"dv{a}_d{b}" for b in "xyz" for a in "xyz")
 
 
 class Simulation:
@@ -119,9 +122,13 @@ class Simulation:
 
     def field(self, name: str) -> np.ndarray:
         """Return one field at the current time, in particle-id order; besides :attr:`fields`,
-        the accelerations of the last evaluation (``ax``, ``ay``, ``az``) can be asked for."""
+        the accelerations of the last evaluation (``ax``, ``ay``, ``az``) and, for solids, its
+        velocity gradient (``dvx_dx``, ``dvx_dy``, ..., ``dvz_dz``: dv_a/dx_b) can be asked for."""
         info = self.info
-        if name not in self.fields and name not in _ACCELERATIONS[:info["dimension"]]:
+        requestable = _ACCELERATIONS[:info["dimension"]]
+        if "sxx" in self.fields:
+            requestable += _VELOCITY_GRADIENT
+        if name not in self.fields and name not in requestable:
             raise KeyError(f"no field {name!r} in this {info['dimension']}-D simulation; fields: {self.fields}")
         values, status, message = self._api().api_get_field(
             self._handle, name, info["n_particles"]

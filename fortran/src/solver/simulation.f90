@@ -47,6 +47,7 @@ module simulation
   contains
     procedure :: real1 => read_component_real1
     procedure :: real2 => read_component_real2
+    procedure :: real3 => read_component_real3
     procedure :: int1 => read_component_int1
   end type component_reader_t
 
@@ -915,6 +916,14 @@ contains
     real(dp), allocatable, intent(inout) :: a(:, :)
     self%values = a(self%component, self%order)
   end subroutine read_component_real2
+
+  !> Component c of a rank-3 field counts its leading extents in storage order.
+  subroutine read_component_real3(self, info, a)
+    class(component_reader_t), intent(inout) :: self
+    type(field_info_t), intent(in) :: info
+    real(dp), allocatable, intent(inout) :: a(:, :, :)
+    self%values = a(mod(self%component - 1, size(a, 1)) + 1, (self%component - 1) / size(a, 1) + 1, self%order)
+  end subroutine read_component_real3
 
   subroutine read_component_int1(self, info, a)
     class(component_reader_t), intent(inout) :: self

@@ -31,7 +31,7 @@ module particle_fields
 
   type :: field_info_t
     character(len=24) :: name = ''        !< the particles_t component
-    character(len=48) :: components = '' !< names of its components in frames and the API ('' none)
+    character(len=64) :: components = '' !< names of its components in frames and the API ('' none)
     character(len=12) :: unit = '-'
     integer :: rank = 1                    !< of the array, the particle index last
     integer :: lead(2) = 1                 !< leading extents (or shape_dim, shape_history)
@@ -101,7 +101,9 @@ module particle_fields
     field_info_t(name='spacing', unit='m', halo=.true.), &
     field_info_t(name='stress_half', unit='Pa', rank=2, lead=[6, 1], group=group_strength), &
     field_info_t(name='stress_rate', unit='Pa/s', rank=2, lead=[6, 1], group=group_strength), &
-    field_info_t(name='grad_v', unit='1/s', rank=3, lead=[3, 3], group=group_strength, halo=.true.), &
+    ! L_ab = dv_a/dx_b, named in storage order (a fastest); readable, not written to frames
+    field_info_t(name='grad_v', components='dvx_dx dvy_dx dvz_dx dvx_dy dvy_dy dvz_dy dvx_dz dvy_dz dvz_dz', &
+                 unit='1/s', rank=3, lead=[3, 3], group=group_strength, halo=.true.), &
     field_info_t(name='grad_correction', rank=3, lead=[3, 9], group=group_corrected, halo=.true.), &
     field_info_t(name='correction_order', is_integer=.true., group=group_corrected, halo=.true.), &
     field_info_t(name='artificial', unit='Pa', rank=2, lead=[6, 1], group=group_artificial, halo=.true.), &
@@ -420,7 +422,7 @@ contains
     type(field_info_t), intent(in) :: info
     integer, intent(in) :: dim
     character(len=16), allocatable :: names(:)
-    character(len=16) :: words(6)
+    character(len=16) :: words(9)
     integer :: count, used
 
     call split_words(info%components, words, count)
