@@ -27,8 +27,11 @@ def _values(material: dict, key: str) -> np.ndarray:
     return np.atleast_1d(np.asarray(value, dtype=float))
 
 
-def krieg_point(material: dict, gradients, dt: float) -> dict:
+def krieg_point(material: dict, gradients, dt: float, leapfrog: bool = False) -> dict:
     """One Krieg material point along velocity gradients L[k] (shape (n, 3, 3)), a step dt each.
+
+    Explicit steps (after k steps the exact sum of k strain increments), or with `leapfrog` the
+    solver's own time integration: what a particle of a run fed the same gradients gets, bit for bit.
 
     `material` is the &material group as a dict (`Case.material(id)`), with the quadratic yield
     surface J2 = a0 + a1 p + a2 p^2 (a tabulated yield stress is not available at the point).
@@ -49,7 +52,7 @@ def krieg_point(material: dict, gradients, dt: float) -> dict:
         shear, bulk, float(material.get("yield_a0", 0.0)), float(material.get("yield_a1", 0.0)),
         float(material.get("yield_a2", 0.0)), float(material.get("pressure_cutoff", 0.0)),
         _values(material, "loading_strain"), _values(material, "loading_pressure"), float(dt),
-        np.asfortranarray(np.moveaxis(gradients, 0, -1)))
+        np.asfortranarray(np.moveaxis(gradients, 0, -1)), leapfrog=int(leapfrog))
     if status != 0:
         raise RuntimeError(f"the Krieg point update failed (status {status})")
     return {"stress": np.asarray(stress).T.copy(), "p": np.asarray(pressure), "volume_strain": np.asarray(eps_v)}

@@ -19,8 +19,12 @@ module api_backend
   use pair_list, only: pair_list_t
   use stress_tensor, only: jaumann_rate
   use elastic_solid, only: elastic_pressure
-  use material_models, only: material_settings_t, material_point_update, model_traits, model_count, &
-    model_elastic, model_von_mises, model_drucker_prager, model_krieg
+  use material_models, only: material_settings_t, model_traits, model_count, material_traits, initial_history, &
+    material_point_update, update_material_state, stress_rates, return_mapping, model_elastic, model_von_mises, &
+    model_drucker_prager, model_krieg
+  use particles, only: particles_t, type_fixed
+  use particle_fields, only: allocate_particles
+  use leapfrog, only: start_leapfrog, predict, kick
   use material_traits, only: material_traits_t
   use forces, only: limited_midpoint_approach
   implicit none
@@ -528,34 +532,122 @@ contains
     status = status_ok
   end subroutine backend_field_names
 
-  !> Drive one material point along a path of velocity gradients with the solver's own point
-  !> update (material_models: material_point_update, which its return mapping calls): the
-  !> Jaumann rate for the deviator with explicit steps of dt, eps_v integrated from -tr(L), then
-  !> the model's update. The drivers below differ only in the settings they are given and what
-  !> they return.
-  pure subroutine drive_point(material, dt, velocity_gradients, s, eps_v, history, strain, pressure, k)
+  !> Drive one material point along a path of velocity gradients L_k (dv_a/dx_b, one per step
+  !> of dt), recording after each step the deviator (xx, yy, zz, xy, yz, zx), the pressure and,
+  !> where asked for, the equivalent plastic strain, eps_v and the model's history variable.
+  !> Both ways call the solver's point update (material_models: material_point_update):
+  !> - explicit (leapfrog false): s += dt * Jaumann rate, eps_v -= dt tr(L), then the update, so
+  !>   that the state after k steps is the exact sum of k strain increments (the single-element
+  !>   checks against closed forms);
+  !> - leapfrog: the solver's own time integration (drive_leapfrog), bit for bit what a particle
+  !>   of an SPH run fed the same velocity gradients gets.
+  !> The elastic and von Mises pressure follows the density, rho_k = rho_{k-1} exp(-dt tr L_k)
+  !> (the continuity equation's exact solution; a point has no SPH sum).
+  subroutine drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, plastic_strain, &
+      volume_strain, history)
     type(material_settings_t), intent(in) :: material
     real(dp), intent(in) :: dt, velocity_gradients(:, :, :)
-    real(dp), intent(inout) :: s(6), eps_v, history, strain, pressure
-    integer, intent(in) :: k
+    logical, intent(in) :: leapfrog
+    real(dp), intent(out) :: stress(:, :), pressure(:)
+    real(dp), intent(out), optional :: plastic_strain(:), volume_strain(:), history(:)
+    type(material_traits_t) :: traits
+    real(dp) :: s(6), eps_v, eps_history, strain, p, rho
+    integer :: k
 
-    s = s + dt * jaumann_rate(material%shear_modulus, s, velocity_gradients(:, :, k))
-    eps_v = eps_v - dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k))
-    call material_point_update(material, eps_v, s, history, strain, pressure)
+    if (leapfrog) then
+      call drive_leapfrog(material, dt, velocity_gradients, stress, pressure, plastic_strain, volume_strain, &
+        history)
+      return
+    end if
+    traits = material_traits(material)
+    s = 0.0_dp
+    eps_v = 0.0_dp
+    eps_history = 0.0_dp
+    strain = 0.0_dp
+    p = 0.0_dp
+    rho = material%reference_density
+    do k = 1, size(velocity_gradients, 3)
+      s = s + dt * jaumann_rate(material%shear_modulus, s, velocity_gradients(:, :, k))
+      eps_v = eps_v - dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k))
+      call material_point_update(material, eps_v, s, eps_history, strain, p)
+      if (.not. traits%volumetric) then
+        rho = rho * exp(-dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k)))
+        p = elastic_pressure(material%bulk_modulus, material%reference_density, rho)
+      end if
+      stress(:, k) = s
+      pressure(k) = p
+      if (present(plastic_strain)) plastic_strain(k) = strain
+      if (present(volume_strain)) volume_strain(k) = eps_v
+      if (present(history)) history(k) = eps_history
+    end do
   end subroutine drive_point
 
-  !> model 'elastic' or 'von_mises': the density from d(rho)/dt = -rho tr(L), and the pressure
-  !> from it.
+  !> The point as a one-particle set of the solver without pair sums: the solver's own stages in
+  !> its order (simulation: simulation_synchronise, take_step). Step k: L_k into grad_v,
+  !> stress_rates (Jaumann rate, -tr L), kick, return_mapping of the kicked state, then the
+  !> predicted state at t_k (predict, return_mapping: the pressure of the volumetric models) and
+  !> update_material_state. Recorded: the predicted deviator, eps_v and pressure at t_k and the
+  !> kicked plastic strain and history, as the solver's fields hold them at t_k. The predicted
+  !> state is the leapfrog's, s_k = s_{k-1/2} + dt/2 rate_{k-1}: where the path turns, it moves
+  !> off the explicit sum by dt/2 times the jump of the rate.
+  subroutine drive_leapfrog(material, dt, velocity_gradients, stress, pressure, plastic_strain, volume_strain, &
+      history)
+    type(material_settings_t), intent(in) :: material
+    real(dp), intent(in) :: dt, velocity_gradients(:, :, :)
+    real(dp), intent(out) :: stress(:, :), pressure(:)
+    real(dp), intent(out), optional :: plastic_strain(:), volume_strain(:), history(:)
+    type(material_settings_t) :: materials(1)
+    type(material_traits_t) :: traits
+    type(particles_t) :: p
+    real(dp) :: dt_previous
+    integer :: k
+
+    materials(1) = material
+    traits = material_traits(material)
+    call allocate_particles(p, 1, 3, strength=.true., artificial_stress=.false., n_history=traits%n_history, &
+      volumetric=traits%volumetric)
+    ! held: the leapfrog leaves its (zero) velocity alone; its stress still evolves
+    p%ptype(1) = type_fixed
+    p%material(1) = 1
+    p%rho(1) = material%reference_density
+    if (traits%volumetric) p%history(1, 1) = initial_history(material, p%volume_strain(1))
+    call start_leapfrog(p)
+    dt_previous = 0.0_dp
+    call predict(p, dt_previous, .false., 0.0_dp)
+    call return_mapping(materials, p, kicked=.false.)
+    ! the volumetric models' pressure is their return mapping's (they have no reference density
+    ! here for the sound speed)
+    if (.not. traits%volumetric) call update_material_state(materials, p)
+    do k = 1, size(velocity_gradients, 3)
+      p%grad_v(:, :, 1) = velocity_gradients(:, :, k)
+      call stress_rates(materials, p)
+      call kick(p, dt_previous, dt, .false., 0.0_dp)
+      call return_mapping(materials, p, kicked=.true.)
+      dt_previous = dt
+      p%rho(1) = p%rho(1) * exp(-dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + &
+        velocity_gradients(3, 3, k)))
+      call predict(p, dt_previous, .false., 0.0_dp)
+      call return_mapping(materials, p, kicked=.false.)
+      if (.not. traits%volumetric) call update_material_state(materials, p)
+      stress(:, k) = p%stress(:, 1)
+      pressure(k) = p%p(1)
+      if (present(plastic_strain)) plastic_strain(k) = p%plastic_strain(1)
+      if (present(volume_strain)) volume_strain(k) = p%volume_strain(1)
+      if (present(history)) history(k) = p%history(1, 1)
+    end do
+  end subroutine drive_leapfrog
+
+  !> model 'elastic' or 'von_mises': the pressure from the density (drive_point); leapfrog: the
+  !> solver's time integration instead of explicit steps (drive_point).
   subroutine backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
-      velocity_gradients, stress, pressure, plastic_strain, status)
+      velocity_gradients, leapfrog, stress, pressure, plastic_strain, status)
     character(len=*), intent(in) :: model
     real(dp), intent(in) :: bulk_modulus, shear_modulus, yield_stress, reference_density, dt
     real(dp), intent(in) :: velocity_gradients(:, :, :)
+    logical, intent(in) :: leapfrog
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:)
     integer, intent(out) :: status
     type(material_settings_t) :: material
-    real(dp) :: s(6), rho, strain, eps_v, history, p
-    integer :: k
 
     status = status_ok
     select case (model)
@@ -571,32 +663,19 @@ contains
     material%shear_modulus = shear_modulus
     material%reference_density = reference_density
     material%von_mises%yield_stress = yield_stress
-    s = 0.0_dp
-    rho = reference_density
-    strain = 0.0_dp
-    eps_v = 0.0_dp
-    history = 0.0_dp
-    p = 0.0_dp
-    do k = 1, size(velocity_gradients, 3)
-      call drive_point(material, dt, velocity_gradients, s, eps_v, history, strain, p, k)
-      rho = rho * exp(-dt * (velocity_gradients(1, 1, k) + velocity_gradients(2, 2, k) + velocity_gradients(3, 3, k)))
-      stress(:, k) = s
-      pressure(k) = elastic_pressure(bulk_modulus, reference_density, rho)
-      plastic_strain(k) = strain
-    end do
+    call drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, plastic_strain=plastic_strain)
   end subroutine backend_material_point
 
-  !> A Krieg material point: eps_v = ln(rho/rho0) integrated from -tr(L), pressure from the
-  !> loading curve, return to the J2 = a0 + a1 p + a2 p^2 surface.
+  !> A Krieg material point: eps_v integrated from -tr(L), pressure from the loading curve,
+  !> return to the J2 = a0 + a1 p + a2 p^2 surface.
   subroutine backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
-      curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status)
+      curve_pressure, dt, velocity_gradients, leapfrog, stress, pressure, volumetric_strain, status)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, dt
     real(dp), intent(in) :: curve_strain(:), curve_pressure(:), velocity_gradients(:, :, :)
+    logical, intent(in) :: leapfrog
     real(dp), intent(out) :: stress(:, :), pressure(:), volumetric_strain(:)
     integer, intent(out) :: status
     type(material_settings_t) :: material
-    real(dp) :: s(6), eps_v, eps_max, p, strain
-    integer :: k
 
     status = status_ok
     if (size(curve_strain) < 2) then
@@ -612,31 +691,19 @@ contains
     material%krieg%pressure_cutoff = pressure_cutoff
     material%krieg%loading_strain = curve_strain
     material%krieg%loading_pressure = curve_pressure
-    s = 0.0_dp
-    eps_v = 0.0_dp
-    eps_max = 0.0_dp
-    strain = 0.0_dp
-    p = 0.0_dp
-    do k = 1, size(velocity_gradients, 3)
-      call drive_point(material, dt, velocity_gradients, s, eps_v, eps_max, strain, p, k)
-      stress(:, k) = s
-      pressure(k) = p
-      volumetric_strain(k) = eps_v
-    end do
+    call drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, volume_strain=volumetric_strain)
   end subroutine backend_krieg_point
 
   !> A Drucker-Prager material point: p = K (eps_v - eps_v^p), then the return to the cone.
   !> Tension positive stress = s - p I.
   subroutine backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
-      velocity_gradients, tension_cracking, stress, pressure, plastic_strain, plastic_volume, status)
+      velocity_gradients, tension_cracking, leapfrog, stress, pressure, plastic_strain, plastic_volume, status)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
     real(dp), intent(in) :: velocity_gradients(:, :, :)
-    logical, intent(in) :: tension_cracking
+    logical, intent(in) :: tension_cracking, leapfrog
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:), plastic_volume(:)
     integer, intent(out) :: status
     type(material_settings_t) :: material
-    real(dp) :: s(6), eps_v, eps_p, p, strain
-    integer :: step
 
     status = status_ok
     if (shear_modulus <= 0.0_dp .or. bulk_modulus <= 0.0_dp .or. alpha < 0.0_dp .or. k < 0.0_dp) then
@@ -650,18 +717,8 @@ contains
     material%drucker_prager%k = k
     material%drucker_prager%alpha_psi = alpha_psi
     material%drucker_prager%tension_cracking = tension_cracking
-    s = 0.0_dp
-    eps_v = 0.0_dp
-    eps_p = 0.0_dp
-    strain = 0.0_dp
-    p = 0.0_dp
-    do step = 1, size(velocity_gradients, 3)
-      call drive_point(material, dt, velocity_gradients, s, eps_v, eps_p, strain, p, step)
-      stress(:, step) = s
-      pressure(step) = p
-      plastic_strain(step) = strain
-      plastic_volume(step) = eps_p
-    end do
+    call drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, plastic_strain=plastic_strain, &
+      history=plastic_volume)
   end subroutine backend_drucker_prager_point
 
   !> The traits of material model number `index` (1 to model_count; 0 = how many there are),
