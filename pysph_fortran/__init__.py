@@ -22,7 +22,7 @@ except PackageNotFoundError:  # a source tree that was never installed
     __version__ = "unknown"
 
 from .errors import CaseError, PysphError, ResultsIOError, SimulationError
-from .case import Case, describe_parameters
+from .case import Case, describe_parameters, parameter_default
 from .results import Results, write_xdmf
 from .simulation import Simulation, run
 
@@ -35,6 +35,7 @@ __all__ = [
     "Simulation",
     "SimulationError",
     "describe_parameters",
+    "parameter_default",
     "run",
     "write_xdmf",
     "__version__",

@@ -35,7 +35,7 @@ import math
 import textwrap
 from pathlib import Path
 
-from .case import Case
+from .case import Case, parameter_default
 from .errors import CaseError, load_api, raise_for_status
 from .materials import models_where
 
@@ -278,7 +278,8 @@ def _generator_counts(case: Case) -> list[int]:
 def _h_over_dx(case: Case, group: dict) -> float:
     h = float(group.get("h") or 0.0)
     spacing = float(group["spacing"])
-    return (h if h > 0 else float(case.sph.get("h_factor", 1.5)) * spacing) / spacing
+    h_factor = case.sph.get("h_factor") or parameter_default("sph", "h_factor")
+    return (h if h > 0 else float(h_factor) * spacing) / spacing
 
 
 def _steps(case: Case, state, dimension: int) -> tuple[int, float]:
@@ -300,7 +301,7 @@ def _steps(case: Case, state, dimension: int) -> tuple[int, float]:
                 limit = min(limit, h / speed)
             if g > 0:
                 limit = min(limit, math.sqrt(h / g))
-        dt = float(run.get("cfl", 0.3) or 0.3) * limit
+        dt = float(run.get("cfl") or parameter_default("run", "cfl")) * limit
     steps_by_time = math.ceil(t_end / dt * (1 - 1e-9)) if t_end > 0 and math.isfinite(dt) else None
     if n_steps > 0 and steps_by_time is not None:
         return min(n_steps, steps_by_time), dt

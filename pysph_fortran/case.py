@@ -23,6 +23,7 @@ back bit for bit.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import numbers
 import os
@@ -34,7 +35,7 @@ import numpy as np
 
 from .errors import CaseError, ResultsIOError, load_api, raise_for_status
 
-__all__ = ["Case", "describe_parameters", "format_value"]
+__all__ = ["Case", "describe_parameters", "format_value", "parameter_default"]
 
 #: Groups that appear at most once, in the order they are written.  ``&reference`` (what the
 #: studies measure the case against) is written only when it has parameters.
@@ -338,3 +339,36 @@ def describe_parameters(fmt: str = "text") -> str:
                 return stream.read()
         except OSError as exc:
             raise ResultsIOError(f"parameter table was not written: {exc}") from exc
+
+
+@functools.lru_cache(maxsize=1)
+def _table_defaults() -> dict:
+    """{(group, name): default as written} from the solver's own parameter table."""
+    table, group = {}, None
+    for line in describe_parameters("text").splitlines():
+        if line.startswith("&"):
+            group = line[1:].strip()
+        elif group and line.startswith("  ") and not line.startswith("   "):
+            fields = re.split(r"\s{2,}", line.strip())
+            if len(fields) >= 3:
+                table[(group, fields[0])] = fields[2]
+    return table
+
+
+def parameter_default(group: str, name: str):
+    """The solver's default of ``&group name``, read from its parameter table (the one place
+    defaults are kept): a float, bool or str, or None for a required parameter.
+
+    Raises KeyError for a parameter the table does not have.
+    """
+    text = _table_defaults()[(group, name)]
+    if text == "(required)":
+        return None
+    if text in (".true.", ".false."):
+        return text == ".true."
+    if len(text) >= 2 and text[0] == text[-1] == "'":
+        return text[1:-1]
+    try:
+        return float(text)
+    except ValueError:
+        return text

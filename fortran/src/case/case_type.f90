@@ -1,8 +1,10 @@
 !> The validated description of a case, as read from its namelist file. Nothing here is raw text:
 !> models and methods are resolved to integer codes the solver selects on at run time.
+!> The defaults are the parameter table's (parameters), applied by the group readers: a field the
+!> reader always sets has no initial value here; one read only where it applies (a wall's normal,
+!> a segment's layers) starts at a neutral zero or false.
 module case_type
   use kinds, only: dp
-  use kernel, only: kernel_cubic_spline
   use neighbour_search, only: search_settings_t
   use parameters, only: resolved_param_t
   use material_models, only: material_settings_t
@@ -24,43 +26,43 @@ module case_type
 
   type :: run_settings_t
     character(len=:), allocatable :: name
-    integer :: dimension = 1
+    integer :: dimension
     character(len=:), allocatable :: geometry
-    real(dp) :: t_end = 0.0_dp
-    integer :: n_steps = 0
-    real(dp) :: dt = 0.0_dp
-    real(dp) :: cfl = 0.3_dp
-    real(dp) :: dt_min = 0.0_dp
-    real(dp) :: output_interval = 0.0_dp
-    real(dp) :: progress_interval = 5.0_dp
-    real(dp) :: rebalance_threshold = 0.1_dp   !< MPI: work imbalance that cuts the ranges again
-    logical :: allow_unstable = .false.
-    real(dp) :: gravity(3) = 0.0_dp
+    real(dp) :: t_end
+    integer :: n_steps
+    real(dp) :: dt
+    real(dp) :: cfl
+    real(dp) :: dt_min
+    real(dp) :: output_interval
+    real(dp) :: progress_interval
+    real(dp) :: rebalance_threshold   !< MPI: work imbalance that cuts the ranges again
+    logical :: allow_unstable
+    real(dp) :: gravity(3)
     logical :: axisymmetric = .false.   !< (r, z) rings; x(1) = r >= 0
-    logical :: axis_mirror = .true.     !< axisymmetric: ghost rings mirrored across the axis
-    real(dp) :: damping = 0.0_dp        !< 1/s, until damping_time (0 = always)
-    real(dp) :: damping_time = 0.0_dp
+    logical :: axis_mirror = .false.    !< axisymmetric: ghost rings mirrored across the axis (read only then)
+    real(dp) :: damping                 !< 1/s, until damping_time (0 = always)
+    real(dp) :: damping_time
     logical :: has_domain = .false.
     real(dp) :: domain_min(3) = 0.0_dp, domain_max(3) = 0.0_dp
   end type run_settings_t
 
   type :: sph_settings_t
-    integer :: kernel = kernel_cubic_spline
+    integer :: kernel
     character(len=:), allocatable :: kernel_name
-    integer :: density = density_summation
+    integer :: density
     type(search_settings_t) :: search
-    logical :: search_check = .false.   !< compare every pair list with direct search
-    real(dp) :: h_factor = 1.5_dp
-    real(dp) :: alpha = 1.0_dp
-    real(dp) :: beta = 1.0_dp
-    real(dp) :: eta = 0.1_dp
-    real(dp) :: xsph_epsilon = 0.0_dp
-    logical :: viscosity_reconstruction = .false.   !< solids: viscosity on the limited midpoint reconstruction
-    real(dp) :: artificial_stress = 0.0_dp
-    real(dp) :: artificial_stress_exponent = 4.0_dp
-    integer :: gradient_correction = correction_none
-    integer :: formulation = formulation_updated
-    integer :: density_filter_interval = 0
+    logical :: search_check   !< compare every pair list with direct search
+    real(dp) :: h_factor
+    real(dp) :: alpha
+    real(dp) :: beta
+    real(dp) :: eta
+    real(dp) :: xsph_epsilon
+    logical :: viscosity_reconstruction   !< solids: viscosity on the limited midpoint reconstruction
+    real(dp) :: artificial_stress
+    real(dp) :: artificial_stress_exponent
+    integer :: gradient_correction
+    integer :: formulation
+    integer :: density_filter_interval
   end type sph_settings_t
 
   !> A rigid frictionless plane: particles see their mirror images across it.
@@ -71,22 +73,22 @@ module case_type
   end type wall_settings_t
 
   type :: generator_settings_t
-    integer :: shape = shape_line
-    integer :: material = 1            !< material id as written in the case
-    integer :: material_index = 1      !< position in case%materials
+    integer :: shape
+    integer :: material                !< material id as written in the case
+    integer :: material_index          !< position in case%materials
     real(dp) :: x_min(3) = 0.0_dp, x_max(3) = 0.0_dp
     real(dp) :: centre(3) = 0.0_dp
     real(dp) :: radius = 0.0_dp, inner_radius = 0.0_dp, length = 0.0_dp
     character(len=:), allocatable :: file   !< shape 'file': path as resolved against the case file
-    real(dp) :: spacing = 0.0_dp
-    real(dp) :: offset = 0.5_dp
-    real(dp) :: density = 0.0_dp
-    real(dp) :: energy = 0.0_dp
-    real(dp) :: velocity(3) = 0.0_dp
-    real(dp) :: h = 0.0_dp
-    logical :: fixed = .false.
-    logical :: wall = .false.
-    integer :: layers = 3                 !< segment: wall layers
+    real(dp) :: spacing
+    real(dp) :: offset
+    real(dp) :: density
+    real(dp) :: energy
+    real(dp) :: velocity(3)
+    real(dp) :: h
+    logical :: fixed
+    logical :: wall
+    integer :: layers = 0                 !< segment: wall layers (read only for segments)
     logical :: equal_mass = .false.       !< axisymmetric: equal ring masses (else a lattice)
     real(dp) :: wall_normal(3) = 0.0_dp   !< unit normal into the material
     real(dp) :: corner_normal(3) = 0.0_dp !< a convex corner block: its second face's normal; 0 = none

@@ -38,8 +38,8 @@ module material_models
 
   !> One &material group: what every model has, and the settings of its own model.
   type :: material_settings_t
-    integer :: id = 1
-    integer :: model = model_ideal_gas
+    integer :: id
+    integer :: model
     real(dp) :: reference_density = 0.0_dp
     real(dp) :: bulk_modulus = 0.0_dp
     real(dp) :: shear_modulus = 0.0_dp

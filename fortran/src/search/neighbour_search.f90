@@ -19,11 +19,12 @@ module neighbour_search
   integer, parameter :: search_direct = 1, search_cell_list = 2, search_position_code = 3
 
   type :: search_settings_t
-    integer :: method = search_direct
-    integer :: kernel = 1
-    real(dp) :: box_factor = 0.0_dp    !< position-code box side / h_max; 0: territory radius (thesis: 1.5 h)
-    real(dp) :: skin_factor = 0.3_dp   !< expansion h_t of the territory / h_max
-    integer :: sort = 1                !< position_code sort_auto / sort_insertion / sort_radix
+    ! (set by the &sph reader from the parameter table, or by the API from its arguments)
+    integer :: method
+    integer :: kernel
+    real(dp) :: box_factor    !< position-code box side / h_max; 0: territory radius (thesis: 1.5 h)
+    real(dp) :: skin_factor   !< expansion h_t of the territory / h_max
+    integer :: sort           !< position_code sort_auto / sort_insertion / sort_radix
   end type search_settings_t
 
   type :: search_state_t
