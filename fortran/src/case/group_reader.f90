@@ -3,7 +3,8 @@
 !> it, check it against the table's range or choices and record the value as resolved. Choices map
 !> to the solver's integer codes through the table's own choice list (get_choice), so a choice
 !> added to the table without a code is an error, not a silent default. Every message names the
-!> file, line, group, parameter, the bad value and what is allowed.
+!> file, line, group, parameter, the bad value and what is allowed. A getter called with an error
+!> already set reads nothing, so a run of getters needs one test of the error after it.
 module group_reader
   use kinds, only: dp
   use errors, only: error_t, fatal_error, status_case_error
@@ -36,12 +37,13 @@ contains
     class(group_reader_t), intent(inout) :: self
     character(len=*), intent(in) :: name
     character(len=:), allocatable, intent(out) :: value
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     type(param_def_t) :: def
     character(len=:), allocatable :: raw
     character(len=256), allocatable :: items(:)
     integer :: line, n
 
+    if (allocated(error)) return
     call lookup(self, name, def, raw, line, error)
     if (allocated(error)) return
     call split_items(raw, items, n)
@@ -64,12 +66,13 @@ contains
     class(group_reader_t), intent(inout) :: self
     character(len=*), intent(in) :: name
     integer, intent(out) :: value
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     type(param_def_t) :: def
     character(len=:), allocatable :: raw
     character(len=256), allocatable :: items(:)
     integer :: line, n, iostat
 
+    if (allocated(error)) return
     value = 0
     call lookup(self, name, def, raw, line, error)
     if (allocated(error)) return
@@ -91,12 +94,13 @@ contains
     class(group_reader_t), intent(inout) :: self
     character(len=*), intent(in) :: name
     real(dp), intent(out) :: value
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     type(param_def_t) :: def
     character(len=:), allocatable :: raw
     character(len=256), allocatable :: items(:)
     integer :: line, n, iostat
 
+    if (allocated(error)) return
     value = 0.0_dp
     call lookup(self, name, def, raw, line, error)
     if (allocated(error)) return
@@ -116,12 +120,13 @@ contains
     class(group_reader_t), intent(inout) :: self
     character(len=*), intent(in) :: name
     logical, intent(out) :: value
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     type(param_def_t) :: def
     character(len=:), allocatable :: raw
     character(len=256), allocatable :: items(:)
     integer :: line, n
 
+    if (allocated(error)) return
     value = .false.
     call lookup(self, name, def, raw, line, error)
     if (allocated(error)) return
@@ -149,12 +154,13 @@ contains
     character(len=*), intent(in) :: name
     integer, intent(in) :: dim
     real(dp), intent(out) :: value(3)
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     type(param_def_t) :: def
     character(len=:), allocatable :: raw
     character(len=256), allocatable :: items(:)
     integer :: line, n, iostat, k
 
+    if (allocated(error)) return
     value = 0.0_dp
     call lookup(self, name, def, raw, line, error)
     if (allocated(error)) return
@@ -180,12 +186,13 @@ contains
     class(group_reader_t), intent(inout) :: self
     character(len=*), intent(in) :: name
     real(dp), allocatable, intent(out) :: value(:)
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     type(param_def_t) :: def
     character(len=:), allocatable :: raw
     character(len=256), allocatable :: items(:)
     integer :: line, n, iostat, k
 
+    if (allocated(error)) return
     call lookup(self, name, def, raw, line, error)
     if (allocated(error)) return
     call split_items(raw, items, n)
@@ -486,11 +493,12 @@ contains
     character(len=*), intent(in) :: name
     integer, intent(in) :: codes(:)
     integer, intent(out) :: value
-    type(error_t), allocatable, intent(out) :: error
+    type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
     character(len=:), allocatable, intent(out), optional :: text
     character(len=:), allocatable :: chosen, choices
     integer :: k, count, start, bar
 
+    if (allocated(error)) return
     value = 0
     k = 0
     call self%get(name, chosen, error)

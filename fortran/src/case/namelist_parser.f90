@@ -163,21 +163,14 @@ contains
   function strip_comment(line) result(stripped)
     character(len=*), intent(in) :: line
     character(len=:), allocatable :: stripped
-    character :: quote
-    integer :: k
+    integer, allocatable :: marks(:)
 
-    quote = ' '
-    do k = 1, len(line)
-      if (quote /= ' ') then
-        if (line(k:k) == quote) quote = ' '
-      else if (line(k:k) == "'" .or. line(k:k) == '"') then
-        quote = line(k:k)
-      else if (line(k:k) == '!') then
-        stripped = line(1:k - 1)
-        return
-      end if
-    end do
-    stripped = line
+    marks = outside_quotes(line, '!')
+    if (size(marks) > 0) then
+      stripped = line(1:marks(1) - 1)
+    else
+      stripped = line
+    end if
   end function strip_comment
 
   !> Position of the group terminator ('/' or '&end') at or after `start` outside strings; 0 if none.
@@ -185,27 +178,39 @@ contains
     character(len=*), intent(in) :: line
     integer, intent(in) :: start
     integer :: position
-    character :: quote
-    integer :: k
+    integer, allocatable :: marks(:)
+    integer :: k, at
 
-    quote = ' '
     position = 0
-    do k = start, len(line)
-      if (quote /= ' ') then
-        if (line(k:k) == quote) quote = ' '
-      else if (line(k:k) == "'" .or. line(k:k) == '"') then
-        quote = line(k:k)
-      else if (line(k:k) == '/') then
-        position = k
+    marks = outside_quotes(line(start:), '/&')
+    do k = 1, size(marks)
+      at = start + marks(k) - 1
+      if (line(at:at) == '/' .or. lower_case(line(at:min(at + 3, len(line)))) == '&end') then
+        position = at
         return
-      else if (line(k:k) == '&') then
-        if (lower_case(line(k:min(k + 3, len(line)))) == '&end') then
-          position = k
-          return
-        end if
       end if
     end do
   end function group_end
+
+  !> Positions in `text` of the characters of `marks` that stand outside '...' and "..." strings.
+  pure function outside_quotes(text, marks) result(positions)
+    character(len=*), intent(in) :: text, marks
+    integer, allocatable :: positions(:)
+    character :: quote
+    integer :: k
+
+    allocate (positions(0))
+    quote = ' '
+    do k = 1, len(text)
+      if (quote /= ' ') then
+        if (text(k:k) == quote) quote = ' '
+      else if (text(k:k) == "'" .or. text(k:k) == '"') then
+        quote = text(k:k)
+      else if (index(marks, text(k:k)) > 0) then
+        positions = [positions, k]
+      end if
+    end do
+  end function outside_quotes
 
   !> Split a group body into `name = value` entries and append the group.
   subroutine add_group(groups, name, line, body, body_lines, path, error)
@@ -217,7 +222,6 @@ contains
     type(nml_group_t) :: group
     integer, allocatable :: equals(:)
     integer :: k, count_equal, key_start, key_end, value_start, value_end, next_key_start
-    character :: quote
 
     group%name = name
     group%line = line
@@ -225,17 +229,7 @@ contains
     allocate (group%entries(0))
 
     ! Positions of '=' outside strings: each one follows a key.
-    allocate (equals(0))
-    quote = ' '
-    do k = 1, len(body)
-      if (quote /= ' ') then
-        if (body(k:k) == quote) quote = ' '
-      else if (body(k:k) == "'" .or. body(k:k) == '"') then
-        quote = body(k:k)
-      else if (body(k:k) == '=') then
-        equals = [equals, k]
-      end if
-    end do
+    equals = outside_quotes(body, '=')
     count_equal = size(equals)
     if (count_equal == 0) then
       if (len_trim(body) > 0) then

@@ -55,9 +55,7 @@ contains
         'layout'], error)
       if (allocated(error)) return
       call context%get_vector('x_min', dim, generator%x_min, error)
-      if (allocated(error)) return
       call context%get_vector('x_max', dim, generator%x_max, error)
-      if (allocated(error)) return
       call context%get('layers', generator%layers, error)
       if (allocated(error)) return
       if (sqrt(sum((generator%x_max - generator%x_min)**2)) <= 0.0_dp) then
@@ -71,7 +69,6 @@ contains
         'layout'], error)
       if (allocated(error)) return
       call context%get_vector('x_min', dim, generator%x_min, error)
-      if (allocated(error)) return
       call context%get_vector('x_max', dim, generator%x_max, error)
       if (allocated(error)) return
       do d = 1, dim
@@ -93,9 +90,7 @@ contains
       end if
       if (allocated(error)) return
       call context%get_vector('centre', dim, generator%centre, error)
-      if (allocated(error)) return
       call context%get('radius', generator%radius, error)
-      if (allocated(error)) return
       call context%get('inner_radius', generator%inner_radius, error)
       if (allocated(error)) return
       if (generator%inner_radius >= generator%radius) then
@@ -127,19 +122,12 @@ contains
       generator%file = relative_to(context%path, generator%file)
     end select
     call context%get('spacing', generator%spacing, error)
-    if (allocated(error)) return
     call context%get('offset', generator%offset, error)
-    if (allocated(error)) return
     call context%get('density', generator%density, error)
-    if (allocated(error)) return
     call context%get('energy', generator%energy, error)
-    if (allocated(error)) return
     call context%get_vector('velocity', dim, generator%velocity, error)
-    if (allocated(error)) return
     call context%get('h', generator%h, error)
-    if (allocated(error)) return
     call context%get('fixed', generator%fixed, error)
-    if (allocated(error)) return
     call context%get('wall', generator%wall, error)
     if (allocated(error)) return
     if (case%run%axisymmetric) then
@@ -217,11 +205,8 @@ contains
         end if
       end if
       call context%get('friction', generator%friction, error)
-      if (allocated(error)) return
       call context%get('open_time', generator%open_time, error)
-      if (allocated(error)) return
       call context%get('reverse_time', generator%reverse_time, error)
-      if (allocated(error)) return
       call context%get('start_time', generator%start_time, error)
       if (allocated(error)) return
       if (generator%start_time > 0.0_dp .and. generator%reverse_time > 0.0_dp .and. &

@@ -22,7 +22,6 @@ contains
     real(dp), allocatable :: window(:)
 
     call context%get('metric', metric, error)
-    if (allocated(error)) return
     call context%get('source', source, error)
     if (allocated(error)) return
     if (metric == 'riemann_l1') then

@@ -17,9 +17,7 @@ contains
     type(error_t), allocatable, intent(out) :: error
 
     call context%get('name', case%run%name, error)
-    if (allocated(error)) return
     call context%get('dimension', case%run%dimension, error)
-    if (allocated(error)) return
     call context%get('geometry', case%run%geometry, error)
     if (allocated(error)) return
     case%run%axisymmetric = case%run%geometry == 'axisymmetric'
@@ -38,27 +36,16 @@ contains
       return
     end if
     call context%get('t_end', case%run%t_end, error)
-    if (allocated(error)) return
     call context%get('n_steps', case%run%n_steps, error)
-    if (allocated(error)) return
     call context%get('dt', case%run%dt, error)
-    if (allocated(error)) return
     call context%get('cfl', case%run%cfl, error)
-    if (allocated(error)) return
     call context%get('dt_min', case%run%dt_min, error)
-    if (allocated(error)) return
     call context%get('output_interval', case%run%output_interval, error)
-    if (allocated(error)) return
     call context%get('progress_interval', case%run%progress_interval, error)
-    if (allocated(error)) return
     call context%get('rebalance_threshold', case%run%rebalance_threshold, error)
-    if (allocated(error)) return
     call context%get_vector('gravity', case%run%dimension, case%run%gravity, error)
-    if (allocated(error)) return
     call context%get('allow_unstable', case%run%allow_unstable, error)
-    if (allocated(error)) return
     call context%get('damping', case%run%damping, error)
-    if (allocated(error)) return
     call context%get('damping_time', case%run%damping_time, error)
     if (allocated(error)) return
     if (has_entry(context, 'domain_min') .or. has_entry(context, 'domain_max')) then
@@ -66,7 +53,6 @@ contains
         [character(len=12) ::], error)
       if (allocated(error)) return
       call context%get_vector('domain_min', case%run%dimension, case%run%domain_min, error)
-      if (allocated(error)) return
       call context%get_vector('domain_max', case%run%dimension, case%run%domain_max, error)
       if (allocated(error)) return
       if (any(case%run%domain_max(1:case%run%dimension) <= case%run%domain_min(1:case%run%dimension))) then

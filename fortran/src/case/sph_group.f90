@@ -24,34 +24,20 @@ contains
     if (allocated(error)) return
     case%sph%search%kernel = case%sph%kernel
     call context%get_choice('density', [density_summation, density_continuity], case%sph%density, error)
-    if (allocated(error)) return
     call context%get_choice('search', [search_direct, search_cell_list, search_position_code], &
       case%sph%search%method, error)
-    if (allocated(error)) return
     call context%get('search_box', case%sph%search%box_factor, error)
-    if (allocated(error)) return
     call context%get('search_skin', case%sph%search%skin_factor, error)
-    if (allocated(error)) return
     call context%get_choice('search_sort', [sort_auto, sort_insertion, sort_radix], case%sph%search%sort, error)
-    if (allocated(error)) return
     call context%get('search_check', case%sph%search_check, error)
-    if (allocated(error)) return
     call context%get('h_factor', case%sph%h_factor, error)
-    if (allocated(error)) return
     call context%get('alpha', case%sph%alpha, error)
-    if (allocated(error)) return
     call context%get('beta', case%sph%beta, error)
-    if (allocated(error)) return
     call context%get('eta', case%sph%eta, error)
-    if (allocated(error)) return
     call context%get('xsph_epsilon', case%sph%xsph_epsilon, error)
-    if (allocated(error)) return
     call context%get('viscosity_reconstruction', case%sph%viscosity_reconstruction, error)
-    if (allocated(error)) return
     call context%get('artificial_stress', case%sph%artificial_stress, error)
-    if (allocated(error)) return
     call context%get('artificial_stress_exponent', case%sph%artificial_stress_exponent, error)
-    if (allocated(error)) return
     call context%get('density_filter_interval', case%sph%density_filter_interval, error)
     if (allocated(error)) return
     if (case%sph%density_filter_interval > 0 .and. case%sph%density /= density_continuity) then
@@ -62,7 +48,6 @@ contains
     end if
     call context%get_choice('gradient_correction', [correction_none, correction_linear, correction_quadratic], &
       case%sph%gradient_correction, error)
-    if (allocated(error)) return
     call context%get_choice('formulation', [formulation_updated, formulation_total_lagrangian], &
       case%sph%formulation, error)
   end subroutine read_sph

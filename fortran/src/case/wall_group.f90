@@ -18,7 +18,6 @@ contains
     real(dp) :: length
 
     call context%get_vector('point', case%run%dimension, wall%point, error)
-    if (allocated(error)) return
     call context%get_vector('normal', case%run%dimension, wall%normal, error)
     if (allocated(error)) return
     length = sqrt(sum(wall%normal**2))

@@ -63,7 +63,6 @@ contains
         [character(len=16) :: 'friction_angle', 'cohesion'], error)
       if (allocated(error)) return
       call context%get('dp_alpha', settings%alpha, error)
-      if (allocated(error)) return
       call context%get('dp_k', settings%k, error)
       if (allocated(error)) return
     else
@@ -71,7 +70,6 @@ contains
         [character(len=16) ::], error)
       if (allocated(error)) return
       call context%get('friction_angle', angle, error)
-      if (allocated(error)) return
       call context%get('cohesion', cohesion, error)
       if (allocated(error)) return
       call plane_strain_constants(angle * degree, cohesion, settings%alpha, settings%k)

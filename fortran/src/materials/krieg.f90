@@ -48,7 +48,6 @@ contains
       'loading_pressure'], [character(len=16) ::], error)
     if (allocated(error)) return
     call context%get('loading_strain', settings%loading_strain, error)
-    if (allocated(error)) return
     call context%get('loading_pressure', settings%loading_pressure, error)
     if (allocated(error)) return
     call check_table(context, 'loading_strain', settings%loading_strain, 'loading_pressure', &
@@ -66,7 +65,6 @@ contains
         'yield_curve'], [character(len=16) :: 'yield_a0', 'yield_a1', 'yield_a2'], error)
       if (allocated(error)) return
       call context%get('yield_pressure', settings%yield_pressure, error)
-      if (allocated(error)) return
       call context%get('yield_curve', settings%yield_curve, error)
       if (allocated(error)) return
       call check_table(context, 'yield_pressure', settings%yield_pressure, 'yield_curve', settings%yield_curve, &
@@ -82,9 +80,7 @@ contains
         [character(len=16) ::], error)
       if (allocated(error)) return
       call context%get('yield_a0', settings%yield_a0, error)
-      if (allocated(error)) return
       call context%get('yield_a1', settings%yield_a1, error)
-      if (allocated(error)) return
       call context%get('yield_a2', settings%yield_a2, error)
       if (allocated(error)) return
       ! the yield J2 must not go negative between zero pressure and the top of the loading curve

@@ -137,7 +137,6 @@ contains
     type(material_traits_t) :: traits
 
     call context%get('id', material%id, error)
-    if (allocated(error)) return
     call context%get_choice('model', [model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, &
       model_krieg], material%model, error, text=model)
     if (allocated(error)) return
@@ -210,14 +209,12 @@ contains
         'poisson_ratio'], error)
       if (allocated(error)) return
       call context%get('bulk_modulus', material%bulk_modulus, error)
-      if (allocated(error)) return
       call context%get('shear_modulus', material%shear_modulus, error)
     else
       call check_parameters_for(context, 'an elastic solid', &
         [character(len=24) :: 'youngs_modulus', 'poisson_ratio'], [character(len=24) ::], error)
       if (allocated(error)) return
       call context%get('youngs_modulus', youngs, error)
-      if (allocated(error)) return
       call context%get('poisson_ratio', poisson, error)
       if (allocated(error)) return
       material%bulk_modulus = youngs / (3.0_dp * (1.0_dp - 2.0_dp * poisson))
@@ -263,16 +260,21 @@ contains
     type(material_settings_t), intent(in) :: materials(:)
     type(particles_t), intent(inout) :: p
     integer :: i, m
+    logical :: strength(size(materials)), volumetric(size(materials))
 
-    !$omp parallel do default(none) shared(materials, p) private(i, m) schedule(static) if(p%n >= parallel_light)
+    ! the traits once a material, not once a particle
+    strength = has_strength(materials%model)
+    volumetric = has_volume_strain(materials%model)
+    !$omp parallel do default(none) shared(materials, p, strength, volumetric) private(i, m) schedule(static) &
+    !$omp if(p%n >= parallel_light)
     do i = 1, p%n
       m = p%material(i)
-      if (has_strength(materials(m)%model)) then
+      if (strength(m)) then
         p%stress_rate(:, i) = jaumann_rate(materials(m)%shear_modulus, p%stress(:, i), p%grad_v(:, :, i))
       else
         p%stress_rate(:, i) = 0.0_dp
       end if
-      if (has_volume_strain(materials(m)%model)) then
+      if (volumetric(m)) then
         p%volume_strain_rate(i) = -(p%grad_v(1, 1, i) + p%grad_v(2, 2, i) + p%grad_v(3, 3, i))
       end if
     end do
@@ -309,14 +311,16 @@ contains
     logical, intent(in) :: kicked
     integer :: i, m
     real(dp) :: strain, s(6), pressure, eps_v, history
-    logical :: volumetric
+    logical :: volumetric, strength_of(size(materials)), volumetric_of(size(materials))
 
-    !$omp parallel do default(none) shared(materials, p, kicked) private(i, m, strain, s, pressure, eps_v, &
-    !$omp history, volumetric) schedule(static) if(p%n >= parallel_light)
+    strength_of = has_strength(materials%model)
+    volumetric_of = has_volume_strain(materials%model)
+    !$omp parallel do default(none) shared(materials, p, kicked, strength_of, volumetric_of) private(i, m, strain, &
+    !$omp s, pressure, eps_v, history, volumetric) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n
       m = p%material(i)
-      if (.not. has_strength(materials(m)%model)) cycle
-      volumetric = has_volume_strain(materials(m)%model)
+      if (.not. strength_of(m)) cycle
+      volumetric = volumetric_of(m)
       if (kicked) then
         s = p%stress_half(:, i)
       else
