@@ -13,8 +13,8 @@ module group_reader
   use namelist_parser, only: nml_group_t, split_items, lower_case
   implicit none
   private
-  public :: group_reader_t, open_group, check_parameters_for, only_parameters, check_table, has_entry, &
-    entry_line, given, where, is_choice, unquote
+  public :: group_reader_t, open_group, check_parameters_for, only_parameters, check_table, given, &
+    entry_line, where, is_choice, unquote
 
   !> One group of the case file as the getters read it.
   type :: group_reader_t
@@ -343,14 +343,14 @@ contains
     integer :: k
 
     do k = 1, size(needed)
-      if (.not. has_entry(context, trim(needed(k)))) then
+      if (.not. given(context, trim(needed(k)))) then
         call fatal_error(error, status_case_error, where(context%path, context%group%line) // &
           "&" // context%group%name // ": " // what // " needs '" // trim(needed(k)) // "'")
         return
       end if
     end do
     do k = 1, size(foreign)
-      if (has_entry(context, trim(foreign(k)))) then
+      if (given(context, trim(foreign(k)))) then
         call fatal_error(error, status_case_error, where(context%path, entry_line(context, trim(foreign(k)))) // &
           "&" // context%group%name // ": '" // trim(foreign(k)) // "' is not used by " // what)
         return
@@ -410,41 +410,37 @@ contains
     end do
   end subroutine check_table
 
-  logical function has_entry(context, name)
+  !> Whether the group sets the parameter itself (rather than leaving it at its default).
+  logical function given(context, name)
     class(group_reader_t), intent(in) :: context
     character(len=*), intent(in) :: name
-    integer :: k
 
-    has_entry = .false.
-    if (.not. context%present) return
-    do k = 1, size(context%group%entries)
-      if (context%group%entries(k)%key == name) has_entry = .true.
-    end do
-  end function has_entry
+    given = entry_index(context, name) > 0
+  end function given
 
+  !> The line of the parameter's entry, or of the group where it has none.
   integer function entry_line(context, name) result(line)
     class(group_reader_t), intent(in) :: context
     character(len=*), intent(in) :: name
     integer :: k
 
     line = context%group%line
-    do k = 1, size(context%group%entries)
-      if (context%group%entries(k)%key == name) line = context%group%entries(k)%line
-    end do
+    k = entry_index(context, name)
+    if (k > 0) line = context%group%entries(k)%line
   end function entry_line
 
-  !> Whether the group sets the parameter itself (rather than leaving it at its default).
-  logical function given(context, name)
+  !> The parameter's position among the group's entries (the last, should it repeat); 0 if none.
+  integer function entry_index(context, name) result(found)
     class(group_reader_t), intent(in) :: context
     character(len=*), intent(in) :: name
     integer :: k
 
-    given = .false.
+    found = 0
     if (.not. context%present) return
     do k = 1, size(context%group%entries)
-      if (context%group%entries(k)%key == name) given = .true.
+      if (context%group%entries(k)%key == name) found = k
     end do
-  end function given
+  end function entry_index
 
   !> A real from text; Fortran's d exponent is accepted, anything else that is not a number fails.
   subroutine read_number(text, value, iostat)

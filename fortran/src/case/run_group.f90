@@ -3,7 +3,7 @@ module run_group
   use kinds, only: dp
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
-  use group_reader, only: group_reader_t, check_parameters_for, has_entry, entry_line, given, where
+  use group_reader, only: group_reader_t, check_parameters_for, entry_line, given, where
   use case_type, only: case_t
   implicit none
   private
@@ -48,7 +48,7 @@ contains
     call context%get('damping', case%run%damping, error)
     call context%get('damping_time', case%run%damping_time, error)
     if (allocated(error)) return
-    if (has_entry(context, 'domain_min') .or. has_entry(context, 'domain_max')) then
+    if (given(context, 'domain_min') .or. given(context, 'domain_max')) then
       call check_parameters_for(context, 'a domain', [character(len=12) :: 'domain_min', 'domain_max'], &
         [character(len=12) ::], error)
       if (allocated(error)) return

@@ -28,7 +28,7 @@ module drucker_prager
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
   use stress_tensor, only: second_invariant
-  use group_reader, only: group_reader_t, check_parameters_for, has_entry, entry_line, where
+  use group_reader, only: group_reader_t, check_parameters_for, given, entry_line, where
   use material_traits, only: material_traits_t
   implicit none
   private
@@ -58,7 +58,7 @@ contains
     real(dp), parameter :: degree = acos(-1.0_dp) / 180.0_dp
     real(dp) :: angle, cohesion, ignored
 
-    if (has_entry(context, 'dp_alpha') .or. has_entry(context, 'dp_k')) then
+    if (given(context, 'dp_alpha') .or. given(context, 'dp_k')) then
       call check_parameters_for(context, 'dp_alpha with dp_k', [character(len=16) :: 'dp_alpha', 'dp_k'], &
         [character(len=16) :: 'friction_angle', 'cohesion'], error)
       if (allocated(error)) return

@@ -13,7 +13,7 @@ module krieg
   use errors, only: error_t, fatal_error, status_case_error
   use strings, only: to_text
   use stress_tensor, only: second_invariant, von_mises_stress
-  use group_reader, only: group_reader_t, check_parameters_for, check_table, has_entry, entry_line, where
+  use group_reader, only: group_reader_t, check_parameters_for, check_table, given, entry_line, where
   use material_traits, only: material_traits_t
   implicit none
   private
@@ -60,7 +60,7 @@ contains
     end if
     call context%get('pressure_cutoff', settings%pressure_cutoff, error)
     if (allocated(error)) return
-    if (has_entry(context, 'yield_pressure') .or. has_entry(context, 'yield_curve')) then
+    if (given(context, 'yield_pressure') .or. given(context, 'yield_curve')) then
       call check_parameters_for(context, 'a tabulated yield stress', [character(len=16) :: 'yield_pressure', &
         'yield_curve'], [character(len=16) :: 'yield_a0', 'yield_a1', 'yield_a2'], error)
       if (allocated(error)) return

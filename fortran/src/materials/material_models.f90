@@ -14,7 +14,7 @@ module material_models
   use strings, only: to_text
   use parallel_config, only: parallel_light
   use particles, only: particles_t, true_density
-  use group_reader, only: group_reader_t, check_parameters_for, only_parameters, has_entry, entry_line, where
+  use group_reader, only: group_reader_t, check_parameters_for, only_parameters, given, entry_line, where
   use material_traits, only: material_traits_t
   use ideal_gas, only: ideal_gas_state, ideal_gas_settings_t, read_ideal_gas, ideal_gas_traits, &
     ideal_gas_parameters
@@ -203,7 +203,7 @@ contains
     type(error_t), allocatable, intent(out) :: error
     real(dp) :: youngs, poisson
 
-    if (has_entry(context, 'bulk_modulus') .or. has_entry(context, 'shear_modulus')) then
+    if (given(context, 'bulk_modulus') .or. given(context, 'shear_modulus')) then
       call check_parameters_for(context, 'bulk_modulus with shear_modulus', &
         [character(len=24) :: 'bulk_modulus', 'shear_modulus'], [character(len=24) :: 'youngs_modulus', &
         'poisson_ratio'], error)
