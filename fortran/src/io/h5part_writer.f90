@@ -13,7 +13,8 @@ module h5part_writer
   use parameters, only: kind_string
   use version, only: code_version
   use xdmf_writer, only: xdmf_sidecar_t, xdmf_start, xdmf_add_frame
-  use hdf5_arrays, only: has_member, get_scalar, member_length, write_string_attribute, &
+  use, intrinsic :: iso_c_binding, only: c_ptr, c_loc, c_null_ptr
+  use hdf5_arrays, only: hdf5_group_t, has_member, get_scalar, member_length, put_data, write_string_attribute, &
     write_real_attribute, write_integer_attribute
   implicit none
   private
@@ -131,7 +132,7 @@ contains
     character(len=*), intent(in) :: real_names(:), int_names(:)
     type(error_t), allocatable, intent(out) :: error
     integer :: status, k, count, closed
-    integer(hid_t) :: group_id
+    type(hdf5_group_t) :: frame
     real(dp) :: time
 
     status = 0
@@ -151,11 +152,12 @@ contains
     call xdmf_start(file%sidecar, file%path, error)
     do k = 0, last_frame
       if (allocated(error)) return
-      call h5gopen_f(file%file_id, 'Step#' // to_text(k), group_id, status)
+      call h5gopen_f(file%file_id, 'Step#' // to_text(k), frame%id, status)
       if (status /= 0) exit
-      call get_scalar(group_id, 'TimeValue', time, status)
-      count = member_length(group_id, 'id')
-      call h5gclose_f(group_id, closed)
+      call get_scalar(frame, 'TimeValue', time)
+      status = frame%status
+      count = member_length(frame%id, 'id', 1)
+      call h5gclose_f(frame%id, closed)
       if (status /= 0 .or. count < 0) exit
       call xdmf_add_frame(file%sidecar, time, count, real_names, int_names, error)
     end do
@@ -183,38 +185,37 @@ contains
     real(dp), intent(in), optional :: removed_mass   !< mass removed from the domain so far
     integer, intent(in), optional :: removed_count
     character(len=*), intent(in) :: real_names(:), int_names(:)
-    real(dp), intent(in) :: real_fields(:, :)
-    integer, intent(in) :: int_fields(:, :)
+    real(dp), intent(in), target, contiguous :: real_fields(:, :)
+    integer, intent(in), target, contiguous :: int_fields(:, :)
     type(error_t), allocatable, intent(out) :: error
-    integer(hid_t) :: group_id, space_id, set_id
+    type(hdf5_group_t) :: frame
+    type(c_ptr) :: column
     integer(hsize_t) :: dims(1)
     integer :: status, k
     character(len=:), allocatable :: name
 
     name = 'Step#' // to_text(file%frames)
-    call h5gcreate_f(file%file_id, name, group_id, status)
-    if (status == 0) call write_real_attribute(group_id, 'TimeValue', [time], status)
-    if (status == 0) call write_integer_attribute(group_id, 'Step', step, status)
-    if (present(removed_mass) .and. status == 0) call write_real_attribute(group_id, 'RemovedMass', &
+    call h5gcreate_f(file%file_id, name, frame%id, status)
+    if (status == 0) call write_real_attribute(frame%id, 'TimeValue', [time], status)
+    if (status == 0) call write_integer_attribute(frame%id, 'Step', step, status)
+    if (present(removed_mass) .and. status == 0) call write_real_attribute(frame%id, 'RemovedMass', &
       [removed_mass], status)
-    if (present(removed_count) .and. status == 0) call write_integer_attribute(group_id, 'RemovedCount', &
+    if (present(removed_count) .and. status == 0) call write_integer_attribute(frame%id, 'RemovedCount', &
       removed_count, status)
+    ! a frame of no particles still has every dataset, with no elements
+    frame%status = status
     dims(1) = size(real_fields, 1)
-    if (status == 0) call h5screate_simple_f(1, dims, space_id, status)
+    column = c_null_ptr
     do k = 1, size(real_names)
-      if (status /= 0) exit
-      call h5dcreate_f(group_id, trim(real_names(k)), H5T_NATIVE_DOUBLE, space_id, set_id, status)
-      if (status == 0) call h5dwrite_f(set_id, H5T_NATIVE_DOUBLE, real_fields(:, k), dims, status)
-      if (status == 0) call h5dclose_f(set_id, status)
+      if (dims(1) > 0) column = c_loc(real_fields(1, k))
+      call put_data(frame, trim(real_names(k)), H5T_NATIVE_DOUBLE, dims, column)
     end do
     do k = 1, size(int_names)
-      if (status /= 0) exit
-      call h5dcreate_f(group_id, trim(int_names(k)), H5T_NATIVE_INTEGER, space_id, set_id, status)
-      if (status == 0) call h5dwrite_f(set_id, H5T_NATIVE_INTEGER, int_fields(:, k), dims, status)
-      if (status == 0) call h5dclose_f(set_id, status)
+      if (dims(1) > 0) column = c_loc(int_fields(1, k))
+      call put_data(frame, trim(int_names(k)), H5T_NATIVE_INTEGER, dims, column)
     end do
-    if (status == 0) call h5sclose_f(space_id, status)
-    if (status == 0) call h5gclose_f(group_id, status)
+    status = frame%status
+    if (status == 0) call h5gclose_f(frame%id, status)
     if (status == 0) call h5fflush_f(file%file_id, H5F_SCOPE_GLOBAL_F, status)
     if (status /= 0) then
       call fatal_error(error, status_io_error, "cannot write frame " // name // " to '" // file%path // "'")

@@ -16,10 +16,11 @@ module restart_state
   use errors, only: error_t, fatal_error, status_io_error, status_case_error
   use strings, only: to_text
   use particles, only: particles_t
-  use particle_fields, only: field_info_t, field_visitor_t, visit_fields
+  use particle_fields, only: field_info_t, field_visitor_t, visit_fields, particle_field_table, field_present
   use neighbour_search, only: search_state_t
   use total_lagrangian, only: reference_state_t
-  use hdf5_arrays, only: put_array, get_array, put_scalar, get_scalar, has_member
+  use hdf5_arrays, only: hdf5_group_t, enter_group, leave_group, put_array, get_array, put_scalar, get_scalar, &
+    has_member, member_length
   implicit none
   private
   public :: restart_scalars_t, restart_write, restart_read
@@ -36,8 +37,7 @@ module restart_state
   end type restart_scalars_t
 
   type, extends(field_visitor_t) :: field_writer_t
-    integer(hid_t) :: group = -1
-    integer :: status = 0
+    type(hdf5_group_t) :: group
   contains
     procedure :: real1 => write_real1
     procedure :: real2 => write_real2
@@ -46,10 +46,8 @@ module restart_state
   end type field_writer_t
 
   type, extends(field_visitor_t) :: field_reader_t
-    integer(hid_t) :: group = -1
+    type(hdf5_group_t) :: group
     integer :: n = 0
-    integer :: status = 0
-    character(len=:), allocatable :: bad   !< a field whose particle count is not n
   contains
     procedure :: real1 => read_real1
     procedure :: real2 => read_real2
@@ -79,119 +77,98 @@ contains
     type(search_state_t), intent(in) :: search
     type(reference_state_t), intent(in) :: reference
     type(error_t), allocatable, intent(out) :: error
-    integer(hid_t) :: group_id
-    integer :: status, closed
+    type(hdf5_group_t) :: file, record
 
-    status = 0
-    if (has_member(file_id, 'restart_new')) call h5ldelete_f(file_id, 'restart_new', status)
-    if (status == 0) call h5gcreate_f(file_id, 'restart_new', group_id, status)
-    if (status == 0) then
-      call write_scalars(group_id, scalars, p, status)
-      if (status == 0) call write_particles(group_id, p, status)
-      if (status == 0) call write_search(group_id, search, status)
-      if (status == 0 .and. reference%ready) call write_reference(group_id, reference, status)
-      call h5gclose_f(group_id, closed)
-      if (status == 0) status = closed
-    end if
-    if (status == 0 .and. has_member(file_id, 'restart')) call h5ldelete_f(file_id, 'restart', status)
-    if (status == 0) call h5lmove_f(file_id, 'restart_new', file_id, 'restart', status)
-    if (status == 0) call h5fflush_f(file_id, H5F_SCOPE_GLOBAL_F, status)
-    if (status /= 0) call fatal_error(error, status_io_error, 'cannot write the restart record of frame ' // &
+    file%id = file_id
+    if (has_member(file_id, 'restart_new')) call h5ldelete_f(file_id, 'restart_new', file%status)
+    call enter_group(file, 'restart_new', .true., record)
+    call write_scalars(record, scalars, p)
+    call write_particles(record, p)
+    call write_search(record, search)
+    call write_reference(record, reference)
+    call leave_group(file, record)
+    if (file%status == 0 .and. has_member(file_id, 'restart')) call h5ldelete_f(file_id, 'restart', file%status)
+    if (file%status == 0) call h5lmove_f(file_id, 'restart_new', file_id, 'restart', file%status)
+    if (file%status == 0) call h5fflush_f(file_id, H5F_SCOPE_GLOBAL_F, file%status)
+    if (file%status /= 0) call fatal_error(error, status_io_error, 'cannot write the restart record of frame ' // &
       to_text(scalars%frame))
   end subroutine restart_write
 
-  subroutine write_scalars(group_id, scalars, p, status)
-    integer(hid_t), intent(in) :: group_id
+  subroutine write_scalars(group, scalars, p)
+    type(hdf5_group_t), intent(inout) :: group
     type(restart_scalars_t), intent(in) :: scalars
     type(particles_t), intent(in) :: p
-    integer, intent(out) :: status
     integer :: k, values(size(trait_names))
 
-    call put_scalar(group_id, 'frame', scalars%frame, status)
-    if (status == 0) call put_scalar(group_id, 'step', scalars%step, status)
-    if (status == 0) call put_scalar(group_id, 'removed_count', scalars%removed_count, status)
-    if (status == 0) call put_scalar(group_id, 'wall_returns', scalars%wall_returns, status)
-    if (status == 0) call put_scalar(group_id, 'time', scalars%time, status)
-    if (status == 0) call put_scalar(group_id, 'dt', scalars%dt, status)
-    if (status == 0) call put_scalar(group_id, 'dt_previous', scalars%dt_previous, status)
-    if (status == 0) call put_scalar(group_id, 'dt_floor', scalars%dt_floor, status)
-    if (status == 0) call put_scalar(group_id, 'next_output_time', scalars%next_output_time, status)
-    if (status == 0) call put_scalar(group_id, 'removed_mass', scalars%removed_mass, status)
-    if (status == 0) call put_array(group_id, 'wall_times', scalars%phase_seconds, status)
-    if (status == 0) call put_scalar(group_id, 'n', p%n, status)
+    call put_scalar(group, 'frame', scalars%frame)
+    call put_scalar(group, 'step', scalars%step)
+    call put_scalar(group, 'removed_count', scalars%removed_count)
+    call put_scalar(group, 'wall_returns', scalars%wall_returns)
+    call put_scalar(group, 'time', scalars%time)
+    call put_scalar(group, 'dt', scalars%dt)
+    call put_scalar(group, 'dt_previous', scalars%dt_previous)
+    call put_scalar(group, 'dt_floor', scalars%dt_floor)
+    call put_scalar(group, 'next_output_time', scalars%next_output_time)
+    call put_scalar(group, 'removed_mass', scalars%removed_mass)
+    call put_array(group, 'wall_times', scalars%phase_seconds)
+    call put_scalar(group, 'n', p%n)
     values = traits(p)
     do k = 1, size(trait_names)
-      if (status == 0) call put_scalar(group_id, trim(trait_names(k)), values(k), status)
+      call put_scalar(group, trim(trait_names(k)), values(k))
     end do
   end subroutine write_scalars
 
-  subroutine write_particles(parent_id, p, status)
-    integer(hid_t), intent(in) :: parent_id
+  subroutine write_particles(record, p)
+    type(hdf5_group_t), intent(inout) :: record
     type(particles_t), intent(inout) :: p
-    integer, intent(out) :: status
     type(field_writer_t) :: writer
-    integer :: closed
 
-    call h5gcreate_f(parent_id, 'particles', writer%group, status)
-    if (status /= 0) return
+    call enter_group(record, 'particles', .true., writer%group)
     call visit_fields(p, writer, present_only=.true.)
-    status = writer%status
-    call h5gclose_f(writer%group, closed)
-    if (status == 0) status = closed
+    call leave_group(record, writer%group)
   end subroutine write_particles
 
-  subroutine write_search(parent_id, search, status)
-    integer(hid_t), intent(in) :: parent_id
+  subroutine write_search(record, search)
+    type(hdf5_group_t), intent(inout) :: record
     type(search_state_t), intent(in) :: search
-    integer, intent(out) :: status
-    integer(hid_t) :: group_id
-    integer :: closed
+    type(hdf5_group_t) :: group
 
-    call h5gcreate_f(parent_id, 'search', group_id, status)
-    if (status /= 0) return
-    call put_scalar(group_id, 'valid', merge(1, 0, search%valid), status)
-    if (status == 0) call put_scalar(group_id, 'sorted_before', merge(1, 0, search%sorted_before), status)
-    if (status == 0) call put_scalar(group_id, 'steps_since', search%steps_since, status)
-    if (status == 0) call put_scalar(group_id, 'steps_allowed', search%steps_allowed, status)
-    if (status == 0) call put_scalar(group_id, 'global_searches', search%global_searches, status)
-    if (status == 0) call put_scalar(group_id, 'insertion_sorts', search%insertion_sorts, status)
-    if (status == 0) call put_scalar(group_id, 'radix_sorts', search%radix_sorts, status)
-    if (status == 0) call put_scalar(group_id, 'skin', search%skin, status)
+    call enter_group(record, 'search', .true., group)
+    call put_scalar(group, 'valid', merge(1, 0, search%valid))
+    call put_scalar(group, 'sorted_before', merge(1, 0, search%sorted_before))
+    call put_scalar(group, 'steps_since', search%steps_since)
+    call put_scalar(group, 'steps_allowed', search%steps_allowed)
+    call put_scalar(group, 'global_searches', search%global_searches)
+    call put_scalar(group, 'insertion_sorts', search%insertion_sorts)
+    call put_scalar(group, 'radix_sorts', search%radix_sorts)
+    call put_scalar(group, 'skin', search%skin)
     if (search%valid) then
-      if (status == 0 .and. allocated(search%x_at_search)) call put_array(group_id, 'x_at_search', &
-        search%x_at_search, status)
-      if (status == 0 .and. allocated(search%h_at_search)) call put_array(group_id, 'h_at_search', &
-        search%h_at_search, status)
-      if (status == 0 .and. allocated(search%candidate_start)) call put_array(group_id, 'candidate_start', &
-        search%candidate_start, status)
-      if (status == 0 .and. allocated(search%candidates)) call put_array(group_id, 'candidates', &
-        search%candidates, status)
+      if (allocated(search%x_at_search)) call put_array(group, 'x_at_search', search%x_at_search)
+      if (allocated(search%h_at_search)) call put_array(group, 'h_at_search', search%h_at_search)
+      if (allocated(search%candidate_start)) call put_array(group, 'candidate_start', search%candidate_start)
+      if (allocated(search%candidates)) call put_array(group, 'candidates', search%candidates)
     end if
-    call h5gclose_f(group_id, closed)
-    if (status == 0) status = closed
+    call leave_group(record, group)
   end subroutine write_search
 
-  subroutine write_reference(parent_id, ref, status)
-    integer(hid_t), intent(in) :: parent_id
+  subroutine write_reference(record, ref)
+    type(hdf5_group_t), intent(inout) :: record
     type(reference_state_t), intent(in) :: ref
-    integer, intent(out) :: status
-    integer(hid_t) :: group_id
-    integer :: closed
+    type(hdf5_group_t) :: group
 
-    call h5gcreate_f(parent_id, 'reference', group_id, status)
-    if (status /= 0) return
-    call put_array(group_id, 'volume', ref%volume, status)
-    if (status == 0) call put_array(group_id, 'rho0', ref%rho0, status)
-    if (status == 0) call put_array(group_id, 'start', ref%start, status)
-    if (status == 0) call put_array(group_id, 'neighbour', ref%neighbour, status)
-    if (status == 0) call put_array(group_id, 'reverse', ref%reverse, status)
-    if (status == 0) call put_array(group_id, 'kernel_gradient', ref%kernel_gradient, status)
-    if (status == 0) call put_array(group_id, 'gradient', ref%gradient, status)
-    if (status == 0) call put_array(group_id, 'piola', ref%piola, status)
-    if (status == 0) call put_array(group_id, 'lambda', ref%lambda, status)
-    if (status == 0) call put_array(group_id, 'mu', ref%mu, status)
-    call h5gclose_f(group_id, closed)
-    if (status == 0) status = closed
+    if (.not. ref%ready) return   ! no total-Lagrangian state (yet)
+    call enter_group(record, 'reference', .true., group)
+    call put_array(group, 'volume', ref%volume)
+    call put_array(group, 'rho0', ref%rho0)
+    call put_array(group, 'start', ref%start)
+    call put_array(group, 'neighbour', ref%neighbour)
+    call put_array(group, 'reverse', ref%reverse)
+    call put_array(group, 'kernel_gradient', ref%kernel_gradient)
+    call put_array(group, 'gradient', ref%gradient)
+    call put_array(group, 'piola', ref%piola)
+    call put_array(group, 'lambda', ref%lambda)
+    call put_array(group, 'mu', ref%mu)
+    call leave_group(record, group)
   end subroutine write_reference
 
   !> Read the record of an open results file into the state set up from the case (which fixes
@@ -204,130 +181,163 @@ contains
     type(search_state_t), intent(inout) :: search
     type(reference_state_t), intent(inout) :: reference
     type(error_t), allocatable, intent(out) :: error
-    integer(hid_t) :: group_id
-    integer :: status, closed, n, k, stored, values(size(trait_names))
+    type(hdf5_group_t) :: file, record
+    integer :: n
 
     if (.not. has_member(file_id, 'restart')) then
       call fatal_error(error, status_case_error, "'" // path // "' has no restart record (no frame was " // &
         'completed, or the file was not written by sphsim)')
       return
     end if
-    call h5gopen_f(file_id, 'restart', group_id, status)
-    if (status == 0) call read_scalars(group_id, scalars, n, status)
+    file%id = file_id
+    call enter_group(file, 'restart', .false., record)
+    call read_scalars(record, scalars, n)
+    call check_traits(record, p, path, error)
+    if (.not. allocated(error)) then
+      call read_particles(record, n, p, error)
+      if (allocated(error)) error%message = "'" // path // "': " // error%message
+    end if
+    if (.not. allocated(error)) then
+      call read_search(record, search)
+      if (has_member(record%id, 'reference')) call read_reference(record, n, reference)
+    end if
+    call leave_group(file, record)
+    if (.not. allocated(error) .and. file%status /= 0) call fatal_error(error, status_io_error, &
+      "cannot read the restart record of '" // path // "'")
+  end subroutine restart_read
+
+  subroutine read_scalars(group, scalars, n)
+    type(hdf5_group_t), intent(inout) :: group
+    type(restart_scalars_t), intent(inout) :: scalars
+    integer, intent(out) :: n
+    real(dp), allocatable :: wall(:)
+
+    call get_scalar(group, 'frame', scalars%frame)
+    call get_scalar(group, 'step', scalars%step)
+    call get_scalar(group, 'removed_count', scalars%removed_count)
+    call get_scalar(group, 'wall_returns', scalars%wall_returns)
+    call get_scalar(group, 'time', scalars%time)
+    call get_scalar(group, 'dt', scalars%dt)
+    call get_scalar(group, 'dt_previous', scalars%dt_previous)
+    call get_scalar(group, 'dt_floor', scalars%dt_floor)
+    call get_scalar(group, 'next_output_time', scalars%next_output_time)
+    call get_scalar(group, 'removed_mass', scalars%removed_mass)
+    allocate (wall(size(scalars%phase_seconds)))
+    call get_array(group, 'wall_times', wall, size(scalars%phase_seconds))
+    if (group%status == 0 .and. size(wall) == size(scalars%phase_seconds)) scalars%phase_seconds = wall
+    call get_scalar(group, 'n', n)
+  end subroutine read_scalars
+
+  !> The record's particle set must have the traits the case gives it.
+  subroutine check_traits(record, p, path, error)
+    type(hdf5_group_t), intent(inout) :: record
+    type(particles_t), intent(in) :: p
+    character(len=*), intent(in) :: path
+    type(error_t), allocatable, intent(out) :: error
+    integer :: k, stored, values(size(trait_names))
+
     values = traits(p)
     do k = 1, size(trait_names)
-      if (status /= 0) exit
-      call get_scalar(group_id, trim(trait_names(k)), stored, status)
-      if (status == 0 .and. stored /= values(k)) then
+      call get_scalar(record, trim(trait_names(k)), stored)
+      if (record%status /= 0) return
+      if (stored /= values(k)) then
         call fatal_error(error, status_case_error, "'" // path // "' was written by a different case: its " // &
           trim(trait_names(k)) // ' is ' // to_text(stored) // ', the case gives ' // to_text(values(k)))
-        call h5gclose_f(group_id, closed)
         return
       end if
     end do
-    if (status == 0) call read_particles(group_id, n, p, error)
-    if (allocated(error)) then
-      error%message = "'" // path // "': " // error%message
-      call h5gclose_f(group_id, closed)
-      return
-    end if
-    if (status == 0) call read_search(group_id, search, status)
-    if (status == 0 .and. has_member(group_id, 'reference')) call read_reference(group_id, n, reference, status)
-    call h5gclose_f(group_id, closed)
-    if (status == 0) status = closed
-    if (status /= 0) call fatal_error(error, status_io_error, "cannot read the restart record of '" // path // "'")
-  end subroutine restart_read
+  end subroutine check_traits
 
-  subroutine read_scalars(group_id, scalars, n, status)
-    integer(hid_t), intent(in) :: group_id
-    type(restart_scalars_t), intent(inout) :: scalars
-    integer, intent(out) :: n, status
-    real(dp), allocatable :: wall(:)
-
-    call get_scalar(group_id, 'frame', scalars%frame, status)
-    if (status == 0) call get_scalar(group_id, 'step', scalars%step, status)
-    if (status == 0) call get_scalar(group_id, 'removed_count', scalars%removed_count, status)
-    if (status == 0) call get_scalar(group_id, 'wall_returns', scalars%wall_returns, status)
-    if (status == 0) call get_scalar(group_id, 'time', scalars%time, status)
-    if (status == 0) call get_scalar(group_id, 'dt', scalars%dt, status)
-    if (status == 0) call get_scalar(group_id, 'dt_previous', scalars%dt_previous, status)
-    if (status == 0) call get_scalar(group_id, 'dt_floor', scalars%dt_floor, status)
-    if (status == 0) call get_scalar(group_id, 'next_output_time', scalars%next_output_time, status)
-    if (status == 0) call get_scalar(group_id, 'removed_mass', scalars%removed_mass, status)
-    allocate (wall(size(scalars%phase_seconds)))
-    if (status == 0) call get_array(group_id, 'wall_times', wall, size(scalars%phase_seconds), status)
-    if (status == 0 .and. size(wall) == size(scalars%phase_seconds)) scalars%phase_seconds = wall
-    if (status == 0) call get_scalar(group_id, 'n', n, status)
-  end subroutine read_scalars
-
-  subroutine read_particles(parent_id, n, p, error)
-    integer(hid_t), intent(in) :: parent_id
+  !> The stored fields, checked first to hold `n` particles each (so a record of another particle
+  !> count is named as such rather than read).
+  subroutine read_particles(record, n, p, error)
+    type(hdf5_group_t), intent(inout) :: record
     integer, intent(in) :: n
     type(particles_t), intent(inout) :: p
     type(error_t), allocatable, intent(out) :: error
+    character(len=:), allocatable :: bad
     type(field_reader_t) :: reader
-    integer :: status, closed
 
-    call h5gopen_f(parent_id, 'particles', reader%group, status)
-    if (status /= 0) then
+    if (record%status /= 0) return
+    call enter_group(record, 'particles', .false., reader%group)
+    if (reader%group%status /= 0) then
       call fatal_error(error, status_io_error, 'the restart record has no particles')
       return
     end if
-    reader%n = n
-    call visit_fields(p, reader, present_only=.true.)
-    call h5gclose_f(reader%group, closed)
-    if (allocated(reader%bad)) then
-      call fatal_error(error, status_case_error, 'the restart field ' // reader%bad // ' does not hold ' // &
+    bad = miscounted_field(reader%group%id, p, n)
+    if (len(bad) > 0) then
+      call fatal_error(error, status_case_error, 'the restart field ' // bad // ' does not hold ' // &
         to_text(n) // ' particles')
-    else if (reader%status /= 0) then
-      call fatal_error(error, status_io_error, 'cannot read the restart fields')
+    else
+      reader%n = n
+      call visit_fields(p, reader, present_only=.true.)
+      if (reader%group%status /= 0) call fatal_error(error, status_io_error, 'cannot read the restart fields')
     end if
+    call leave_group(record, reader%group)
     p%n = n
   end subroutine read_particles
 
-  subroutine read_search(parent_id, search, status)
-    integer(hid_t), intent(in) :: parent_id
-    type(search_state_t), intent(inout) :: search
-    integer, intent(out) :: status
-    integer(hid_t) :: group_id
-    integer :: flag, closed
+  !> The first restart field of `p` stored with a particle count other than `n` ('' if none);
+  !> a field that was not stored (it had no particles) is read as `n` particles.
+  function miscounted_field(group_id, p, n) result(name)
+    integer(hid_t), intent(in) :: group_id
+    type(particles_t), intent(in) :: p
+    integer, intent(in) :: n
+    character(len=:), allocatable :: name
+    type(field_info_t), allocatable :: fields(:)
+    integer :: k, stored
 
-    call h5gopen_f(parent_id, 'search', group_id, status)
-    if (status /= 0) return
-    call get_scalar(group_id, 'valid', flag, status)
+    fields = particle_field_table()
+    name = ''
+    do k = 1, size(fields)
+      if (fields(k)%derived .or. .not. fields(k)%restart .or. .not. field_present(p, fields(k))) cycle
+      stored = member_length(group_id, trim(fields(k)%name), fields(k)%rank)
+      if (stored >= 0 .and. stored /= n) then
+        name = trim(fields(k)%name)
+        return
+      end if
+    end do
+  end function miscounted_field
+
+  subroutine read_search(record, search)
+    type(hdf5_group_t), intent(inout) :: record
+    type(search_state_t), intent(inout) :: search
+    integer :: flag
+    type(hdf5_group_t) :: group
+
+    call enter_group(record, 'search', .false., group)
+    if (group%status /= 0) return
+    call get_scalar(group, 'valid', flag)
     search%valid = flag == 1
-    if (status == 0) call get_scalar(group_id, 'sorted_before', flag, status)
+    call get_scalar(group, 'sorted_before', flag)
     search%sorted_before = flag == 1
-    if (status == 0) call get_scalar(group_id, 'steps_since', search%steps_since, status)
-    if (status == 0) call get_scalar(group_id, 'steps_allowed', search%steps_allowed, status)
-    if (status == 0) call get_scalar(group_id, 'global_searches', search%global_searches, status)
-    if (status == 0) call get_scalar(group_id, 'insertion_sorts', search%insertion_sorts, status)
-    if (status == 0) call get_scalar(group_id, 'radix_sorts', search%radix_sorts, status)
-    if (status == 0) call get_scalar(group_id, 'skin', search%skin, status)
-    if (search%valid .and. status == 0) then
+    call get_scalar(group, 'steps_since', search%steps_since)
+    call get_scalar(group, 'steps_allowed', search%steps_allowed)
+    call get_scalar(group, 'global_searches', search%global_searches)
+    call get_scalar(group, 'insertion_sorts', search%insertion_sorts)
+    call get_scalar(group, 'radix_sorts', search%radix_sorts)
+    call get_scalar(group, 'skin', search%skin)
+    if (search%valid .and. group%status == 0) then
       call ensure2(search%x_at_search)
       call ensure(search%h_at_search)
       call ensure_int(search%candidate_start)
       call ensure_int(search%candidates)
-      call get_array(group_id, 'x_at_search', search%x_at_search, 0, status)
-      if (status == 0) call get_array(group_id, 'h_at_search', search%h_at_search, 0, status)
-      if (status == 0) call get_array(group_id, 'candidate_start', search%candidate_start, 0, status)
-      if (status == 0) call get_array(group_id, 'candidates', search%candidates, 0, status)
+      call get_array(group, 'x_at_search', search%x_at_search, 0)
+      call get_array(group, 'h_at_search', search%h_at_search, 0)
+      call get_array(group, 'candidate_start', search%candidate_start, 0)
+      call get_array(group, 'candidates', search%candidates, 0)
     end if
-    call h5gclose_f(group_id, closed)
-    if (status == 0) status = closed
+    call leave_group(record, group)
   end subroutine read_search
 
-  subroutine read_reference(parent_id, n, ref, status)
-    integer(hid_t), intent(in) :: parent_id
+  subroutine read_reference(record, n, ref)
+    type(hdf5_group_t), intent(inout) :: record
     integer, intent(in) :: n
     type(reference_state_t), intent(inout) :: ref
-    integer, intent(out) :: status
-    integer(hid_t) :: group_id
-    integer :: closed
+    type(hdf5_group_t) :: group
 
-    call h5gopen_f(parent_id, 'reference', group_id, status)
-    if (status /= 0) return
+    call enter_group(record, 'reference', .false., group)
+    if (group%status /= 0) return
     call ensure(ref%volume)
     call ensure(ref%rho0)
     call ensure_int(ref%start)
@@ -338,19 +348,18 @@ contains
     call ensure3(ref%piola)
     call ensure(ref%lambda)
     call ensure(ref%mu)
-    call get_array(group_id, 'volume', ref%volume, n, status)
-    if (status == 0) call get_array(group_id, 'rho0', ref%rho0, n, status)
-    if (status == 0) call get_array(group_id, 'start', ref%start, 0, status)
-    if (status == 0) call get_array(group_id, 'neighbour', ref%neighbour, 0, status)
-    if (status == 0) call get_array(group_id, 'reverse', ref%reverse, 0, status)
-    if (status == 0) call get_array(group_id, 'kernel_gradient', ref%kernel_gradient, 0, status)
-    if (status == 0) call get_array(group_id, 'gradient', ref%gradient, 0, status)
-    if (status == 0) call get_array(group_id, 'piola', ref%piola, n, status)
-    if (status == 0) call get_array(group_id, 'lambda', ref%lambda, n, status)
-    if (status == 0) call get_array(group_id, 'mu', ref%mu, n, status)
-    ref%ready = status == 0
-    call h5gclose_f(group_id, closed)
-    if (status == 0) status = closed
+    call get_array(group, 'volume', ref%volume, n)
+    call get_array(group, 'rho0', ref%rho0, n)
+    call get_array(group, 'start', ref%start, 0)
+    call get_array(group, 'neighbour', ref%neighbour, 0)
+    call get_array(group, 'reverse', ref%reverse, 0)
+    call get_array(group, 'kernel_gradient', ref%kernel_gradient, 0)
+    call get_array(group, 'gradient', ref%gradient, 0)
+    call get_array(group, 'piola', ref%piola, n)
+    call get_array(group, 'lambda', ref%lambda, n)
+    call get_array(group, 'mu', ref%mu, n)
+    ref%ready = group%status == 0
+    call leave_group(record, group)
   end subroutine read_reference
 
   !> get_array replaces an allocated array; these allocate an empty one first.
@@ -374,103 +383,62 @@ contains
     if (.not. allocated(a)) allocate (a(0))
   end subroutine ensure_int
 
-  ! ---- the field visitors
-
-  subroutine note_status(status, bad_status)
-    integer, intent(in) :: status
-    integer, intent(inout) :: bad_status
-    if (bad_status == 0) bad_status = status
-  end subroutine note_status
+  ! ---- the field visitors: the group keeps the first failure
 
   subroutine write_real1(self, info, a)
     class(field_writer_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:)
-    integer :: status
-    if (.not. info%restart) return
-    call put_array(self%group, trim(info%name), a, status)
-    call note_status(status, self%status)
+    if (info%restart) call put_array(self%group, trim(info%name), a)
   end subroutine write_real1
 
   subroutine write_real2(self, info, a)
     class(field_writer_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:, :)
-    integer :: status
-    if (.not. info%restart) return
-    call put_array(self%group, trim(info%name), a, status)
-    call note_status(status, self%status)
+    if (info%restart) call put_array(self%group, trim(info%name), a)
   end subroutine write_real2
 
   subroutine write_real3(self, info, a)
     class(field_writer_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:, :, :)
-    integer :: status
-    if (.not. info%restart) return
-    call put_array(self%group, trim(info%name), a, status)
-    call note_status(status, self%status)
+    if (info%restart) call put_array(self%group, trim(info%name), a)
   end subroutine write_real3
 
   subroutine write_int1(self, info, a)
     class(field_writer_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     integer, allocatable, intent(inout) :: a(:)
-    integer :: status
-    if (.not. info%restart) return
-    call put_array(self%group, trim(info%name), a, status)
-    call note_status(status, self%status)
+    if (info%restart) call put_array(self%group, trim(info%name), a)
   end subroutine write_int1
-
-  subroutine check_count(self, info, count)
-    class(field_reader_t), intent(inout) :: self
-    type(field_info_t), intent(in) :: info
-    integer, intent(in) :: count
-    if (count /= self%n .and. .not. allocated(self%bad)) self%bad = trim(info%name)
-  end subroutine check_count
 
   subroutine read_real1(self, info, a)
     class(field_reader_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:)
-    integer :: status
-    if (.not. info%restart) return
-    call get_array(self%group, trim(info%name), a, self%n, status)
-    call note_status(status, self%status)
-    call check_count(self, info, size(a))
+    if (info%restart) call get_array(self%group, trim(info%name), a, self%n)
   end subroutine read_real1
 
   subroutine read_real2(self, info, a)
     class(field_reader_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:, :)
-    integer :: status
-    if (.not. info%restart) return
-    call get_array(self%group, trim(info%name), a, self%n, status)
-    call note_status(status, self%status)
-    call check_count(self, info, size(a, 2))
+    if (info%restart) call get_array(self%group, trim(info%name), a, self%n)
   end subroutine read_real2
 
   subroutine read_real3(self, info, a)
     class(field_reader_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     real(dp), allocatable, intent(inout) :: a(:, :, :)
-    integer :: status
-    if (.not. info%restart) return
-    call get_array(self%group, trim(info%name), a, self%n, status)
-    call note_status(status, self%status)
-    call check_count(self, info, size(a, 3))
+    if (info%restart) call get_array(self%group, trim(info%name), a, self%n)
   end subroutine read_real3
 
   subroutine read_int1(self, info, a)
     class(field_reader_t), intent(inout) :: self
     type(field_info_t), intent(in) :: info
     integer, allocatable, intent(inout) :: a(:)
-    integer :: status
-    if (.not. info%restart) return
-    call get_array(self%group, trim(info%name), a, self%n, status)
-    call note_status(status, self%status)
-    call check_count(self, info, size(a))
+    if (info%restart) call get_array(self%group, trim(info%name), a, self%n)
   end subroutine read_int1
 
 end module restart_state

@@ -28,7 +28,8 @@
 !> frame counts the cases use (a few hundred at most).
 module xdmf_writer
   use, intrinsic :: iso_c_binding, only: c_char, c_int, c_null_char
-  use kinds, only: dp
+  use kinds, only: dp, i8
+  use sorting, only: insertion_sort
   use errors, only: error_t, fatal_error, status_io_error
   use strings, only: to_text
   implicit none
@@ -134,37 +135,24 @@ contains
       " in '" // sidecar%path // "': its fields differ from frame 0's")
   end subroutine fields_differ
 
-  !> Real and integer field names merged and sorted by name (insertion sort: a few dozen names).
+  !> Real and integer field names merged and sorted by name: each name's key is its rank among
+  !> the names, and the stable key sort keeps equal names in the order given.
   subroutine sorted_fields(real_names, int_names, names, is_integer)
     character(len=*), intent(in) :: real_names(:), int_names(:)
     character(len=name_length), allocatable, intent(out) :: names(:)
     logical, allocatable, intent(out) :: is_integer(:)
-    character(len=name_length) :: name
-    logical :: flag
-    integer :: k, j
+    integer(i8), allocatable :: keys(:)
+    integer, allocatable :: order(:)
+    integer :: k
 
-    allocate (names(size(real_names) + size(int_names)), is_integer(size(real_names) + size(int_names)))
-    do k = 1, size(real_names)
-      names(k) = adjustl(real_names(k))
-      is_integer(k) = .false.
-    end do
-    do k = 1, size(int_names)
-      names(size(real_names) + k) = adjustl(int_names(k))
-      is_integer(size(real_names) + k) = .true.
-    end do
-    do k = 2, size(names)
-      name = names(k)
-      flag = is_integer(k)
-      j = k - 1
-      do while (j >= 1)
-        if (names(j) <= name) exit
-        names(j + 1) = names(j)
-        is_integer(j + 1) = is_integer(j)
-        j = j - 1
-      end do
-      names(j + 1) = name
-      is_integer(j + 1) = flag
-    end do
+    names = [character(len=name_length) :: (adjustl(real_names(k)), k = 1, size(real_names)), &
+      (adjustl(int_names(k)), k = 1, size(int_names))]
+    is_integer = [spread(.false., 1, size(real_names)), spread(.true., 1, size(int_names))]
+    keys = [(int(count(names < names(k)), i8), k = 1, size(names))]
+    order = [(k, k = 1, size(names))]
+    call insertion_sort(keys, order)
+    names = names(order)
+    is_integer = is_integer(order)
   end subroutine sorted_fields
 
   subroutine grow(sidecar)
@@ -239,10 +227,7 @@ contains
     case (1)
       call put(unit, '        <Geometry GeometryType="X_Y">', status)
       call put(unit, '          ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
-      call put(unit, '          <DataItem ItemType="Function" Function="$0 - $0" Dimensions="' // n // '">', &
-        status)
-      call put(unit, '            ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
-      call put(unit, '          </DataItem>', status)
+      call put_function(unit, sidecar, group, n, 10, '$0 - $0', n, ['x'], status)
     case (2)
       call put(unit, '        <Geometry GeometryType="X_Y">', status)
       call put(unit, '          ' // data_item(sidecar, group, 'x', n, is_integer=.false.), status)
@@ -261,16 +246,10 @@ contains
         (dim == 2 .or. has_name(sidecar%names, 'vz'))) then
       call put(unit, '        <Attribute Name="velocity" AttributeType="Vector" Center="Node">', status)
       if (dim == 2) then
-        call put(unit, '          <DataItem ItemType="Function" Function="JOIN($0, $1)" Dimensions="' // &
-          n // ' 2">', status)
+        call put_function(unit, sidecar, group, n, 10, 'JOIN($0, $1)', n // ' 2', ['vx', 'vy'], status)
       else
-        call put(unit, '          <DataItem ItemType="Function" Function="JOIN($0, $1, $2)" Dimensions="' // &
-          n // ' 3">', status)
+        call put_function(unit, sidecar, group, n, 10, 'JOIN($0, $1, $2)', n // ' 3', ['vx', 'vy', 'vz'], status)
       end if
-      call put(unit, '            ' // data_item(sidecar, group, 'vx', n, is_integer=.false.), status)
-      call put(unit, '            ' // data_item(sidecar, group, 'vy', n, is_integer=.false.), status)
-      if (dim == 3) call put(unit, '            ' // data_item(sidecar, group, 'vz', n, is_integer=.false.), status)
-      call put(unit, '          </DataItem>', status)
       call put(unit, '        </Attribute>', status)
     end if
     if (has_stress(sidecar%names, dim)) call put_stress(unit, sidecar, group, n, dim, status)
@@ -296,24 +275,22 @@ contains
     type(xdmf_sidecar_t), intent(in) :: sidecar
     character(len=*), intent(in) :: group, n
     integer, intent(inout) :: status
+    ! the stored names of the components, in Tensor6 order
+    character(len=*), parameter :: components(6) = ['sxx', 'sxy', 'szx', 'syy', 'syz', 'szz']
+    integer :: k
 
     call put(unit, '        <Attribute Name="stress" AttributeType="Tensor6" Center="Node">', status)
     call put(unit, '          <DataItem ItemType="Function" Function="JOIN($0, $1, $2, $3, $4, $5)" ' // &
       'Dimensions="' // n // ' 6">', status)
-    call put_normal(unit, sidecar, group, 'sxx', n, status)
-    call put(unit, '            ' // data_item(sidecar, group, 'sxy', n, is_integer=.false.), status)
-    if (dim == 3) then
-      call put(unit, '            ' // data_item(sidecar, group, 'szx', n, is_integer=.false.), status)
-    else
-      call put_zero(unit, sidecar, group, n, status)
-    end if
-    call put_normal(unit, sidecar, group, 'syy', n, status)
-    if (dim == 3) then
-      call put(unit, '            ' // data_item(sidecar, group, 'syz', n, is_integer=.false.), status)
-    else
-      call put_zero(unit, sidecar, group, n, status)
-    end if
-    call put_normal(unit, sidecar, group, 'szz', n, status)
+    do k = 1, size(components)
+      if (components(k)(2:2) == components(k)(3:3)) then   ! diagonal: s_ii - p
+        call put_normal(unit, sidecar, group, components(k), n, status)
+      else if (dim == 2 .and. index(components(k), 'z') > 0) then   ! plane strain: no out-of-plane shear
+        call put_zero(unit, sidecar, group, n, status)
+      else
+        call put(unit, '            ' // data_item(sidecar, group, components(k), n, is_integer=.false.), status)
+      end if
+    end do
     call put(unit, '          </DataItem>', status)
     call put(unit, '        </Attribute>', status)
   end subroutine put_stress
@@ -325,10 +302,7 @@ contains
     character(len=*), intent(in) :: group, name, n
     integer, intent(inout) :: status
 
-    call put(unit, '            <DataItem ItemType="Function" Function="$0 - $1" Dimensions="' // n // '">', status)
-    call put(unit, '              ' // data_item(sidecar, group, name, n, is_integer=.false.), status)
-    call put(unit, '              ' // data_item(sidecar, group, 'p', n, is_integer=.false.), status)
-    call put(unit, '            </DataItem>', status)
+    call put_function(unit, sidecar, group, n, 12, '$0 - $1', n, [character(len=len(name)) :: name, 'p'], status)
   end subroutine put_normal
 
   !> A zero component (the out-of-plane shears of plane strain), without storing zeros.
@@ -338,10 +312,26 @@ contains
     character(len=*), intent(in) :: group, n
     integer, intent(inout) :: status
 
-    call put(unit, '            <DataItem ItemType="Function" Function="$0 - $0" Dimensions="' // n // '">', status)
-    call put(unit, '              ' // data_item(sidecar, group, 'sxx', n, is_integer=.false.), status)
-    call put(unit, '            </DataItem>', status)
+    call put_function(unit, sidecar, group, n, 12, '$0 - $0', n, ['sxx'], status)
   end subroutine put_zero
+
+  !> A Function DataItem `formula` of extents `dimensions` over the float datasets `names`
+  !> ($0, $1, ... in order), starting `indent` columns in.
+  subroutine put_function(unit, sidecar, group, n, indent, formula, dimensions, names, status)
+    integer, intent(in) :: unit, indent
+    type(xdmf_sidecar_t), intent(in) :: sidecar
+    character(len=*), intent(in) :: group, n, formula, dimensions, names(:)
+    integer, intent(inout) :: status
+    integer :: k
+
+    call put(unit, repeat(' ', indent) // '<DataItem ItemType="Function" Function="' // formula // &
+      '" Dimensions="' // dimensions // '">', status)
+    do k = 1, size(names)
+      call put(unit, repeat(' ', indent + 2) // data_item(sidecar, group, trim(names(k)), n, is_integer=.false.), &
+        status)
+    end do
+    call put(unit, repeat(' ', indent) // '</DataItem>', status)
+  end subroutine put_function
 
   subroutine put_scalar(unit, sidecar, group, name, n, is_integer, status)
     integer, intent(in) :: unit
@@ -380,20 +370,15 @@ contains
   function escaped(text) result(out)
     character(len=*), intent(in) :: text
     character(len=:), allocatable :: out
-    integer :: k
+    character(len=*), parameter :: special = '&<>'
+    character(len=*), parameter :: entities(3) = [character(len=5) :: '&amp;', '&lt;', '&gt;']
+    integer :: k, which
 
     out = ''
     do k = 1, len(text)
-      select case (text(k:k))
-      case ('&')
-        out = out // '&amp;'
-      case ('<')
-        out = out // '&lt;'
-      case ('>')
-        out = out // '&gt;'
-      case default
-        out = out // text(k:k)
-      end select
+      which = index(special, text(k:k))
+      if (which > 0) out = out // trim(entities(which))
+      if (which == 0) out = out // text(k:k)
     end do
   end function escaped
 
