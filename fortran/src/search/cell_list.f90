@@ -4,7 +4,7 @@
 !> scans the 3^d cells around its own.
 module cell_list
   use kinds, only: dp, i8
-  use parallel_config, only: parallel_light, parallel_pairs
+  use parallel_config, only: parallel_light, parallel_pairs, thread_share
   use pair_list, only: pair_list_t, grow, set_rows
   implicit none
   private
@@ -16,10 +16,9 @@ module cell_list
 contains
 
   subroutine find_pairs_cell_list(x, h, kappa, pairs)
-    !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads
     real(dp), intent(in) :: x(:, :), h(:), kappa
     type(pair_list_t), intent(inout) :: pairs
-    integer :: n, dim, i, d, c, count, k, thread, threads, first, last, used
+    integer :: n, dim, i, d, c, count, k, first, last, used
     integer, allocatable :: buffer(:)
     real(dp) :: origin(3), upper(3), side
     integer(i8) :: cells(3), total_cells, limit
@@ -69,13 +68,8 @@ contains
     ! One pass: each thread scans a contiguous range of particles into its own buffer; rows are
     ! then copied into place, so the list is the same for any thread count.
     !$omp parallel default(none) shared(x, h, kappa, origin, side, cells, dim, cell_start, members, &
-    !$omp counts, pairs, n) private(thread, threads, first, last, buffer, used, i, k, count) if(n >= parallel_pairs)
-    thread = 0
-    threads = 1
-    !$ thread = omp_get_thread_num()
-    !$ threads = omp_get_num_threads()
-    first = 1 + int((int(n, i8) * thread) / threads)
-    last = int((int(n, i8) * (thread + 1)) / threads)
+    !$omp counts, pairs, n) private(first, last, buffer, used, i, k, count) if(n >= parallel_pairs)
+    call thread_share(n, first, last)
     allocate (buffer(1024))
     used = 0
     do i = first, last

@@ -13,7 +13,7 @@
 !> kappa h_ij, with h_ij = (h_i + h_j)/2, are the pairs, then written into both particles' rows.
 module position_code
   use kinds, only: dp, i8
-  use parallel_config, only: parallel_light, parallel_pairs
+  use parallel_config, only: parallel_light, parallel_pairs, thread_share
   use pair_list, only: pair_list_t, grow, set_rows
   use sorting, only: insertion_sort, radix_sort
   use kernel, only: pair_kernel_row, pair_gradient_row
@@ -277,7 +277,7 @@ contains
   !> the same for any thread count; a candidate's place in its row follows the pool, which
   !> depends only on the box.
   subroutine build_candidates(x, h, codes, grid, kappa, skin, start, candidates, buffers)
-    !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads, omp_get_max_threads
+    !$ use omp_lib, only: omp_get_max_threads
     real(dp), intent(in) :: x(:, :), h(:), kappa, skin
     integer(i8), intent(in) :: codes(:)
     type(code_grid_t), intent(in) :: grid
@@ -336,12 +336,7 @@ contains
     !$omp parallel default(none) shared(x, h, codes, territory, group_start, &
     !$omp box_code, n_groups, start, candidates, n, buffers, spare) &
     !$omp private(thread, threads, first_group, last_group, used, i, k) if(n >= parallel_pairs)
-    thread = 0
-    threads = 1
-    !$ thread = omp_get_thread_num()
-    !$ threads = omp_get_num_threads()
-    first_group = 1 + int((int(n_groups, i8) * thread) / threads)
-    last_group = int((int(n_groups, i8) * (thread + 1)) / threads)
+    call thread_share(n_groups, first_group, last_group, thread, threads)
     if (.not. allocated(buffers(thread + 1)%values)) allocate (buffers(thread + 1)%values(1024))
     used = 0
     call scan_groups(first_group, last_group, group_start, box_code, x, h, codes, territory, start, &
@@ -811,7 +806,7 @@ contains
     allocate (inside(longest), row_r2(longest))
     ! Each thread filters the rows it also receives mirrored pairs for, and counts the pairs
     ! its rows send to later rows of its own range on the way (they are in cache).
-    call thread_rows(n, row_first, row_last)
+    call thread_share(n, row_first, row_last)
     lower(row_first:row_last) = 0
     do i = row_first, row_last
       first = start(i)
@@ -914,7 +909,7 @@ contains
     !$omp row_max, sources, with_kernel, uniform_h, values) private(i, j, k, first, row_first, row_last, scan_first, &
     !$omp target) &
     !$omp if(n >= parallel_pairs)
-    call thread_rows(n, row_first, row_last)
+    call thread_share(n, row_first, row_last)
     do i = row_first, row_last
       lower(i) = pairs%start(i) + spilled(i)
       spilled(i) = pairs%start(i)
@@ -1014,22 +1009,6 @@ contains
       if (with_kernel) sources(target) = source
     end do
   end subroutine mirror_row
-
-  !> The rows this thread filters and receives mirrored pairs for: its static share
-  !> row_first..row_last of 1..n.
-  subroutine thread_rows(n, row_first, row_last)
-    !$ use omp_lib, only: omp_get_thread_num, omp_get_num_threads
-    integer, intent(in) :: n
-    integer, intent(out) :: row_first, row_last
-    integer :: thread, threads
-
-    thread = 0
-    threads = 1
-    !$ thread = omp_get_thread_num()
-    !$ threads = omp_get_num_threads()
-    row_first = 1 + int((int(n, i8) * thread) / threads)
-    row_last = int((int(n, i8) * (thread + 1)) / threads)
-  end subroutine thread_rows
 
   !> The first row that sends a pair into rows row_first onward: the first whose largest
   !> neighbour reaches row_first (row_max(i) = largest j > i kept in row i, 0 if none);
