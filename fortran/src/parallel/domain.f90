@@ -136,9 +136,7 @@ contains
     morton%x = keys%x
     order = key_order(morton)
     call reorder_particles(p, order)
-    morton%code = morton%code(order)
-    morton%previous = morton%previous(order)
-    morton%x = morton%x(order)
+    call reorder_keys(morton, order)
     owned_work = owned_work(order)
     call choose_cuts(dom, morton, owned_work)
     call migrate(p, morton, dom%cuts, owned_work)
@@ -288,9 +286,8 @@ contains
     end do
     order = key_order(got)
     call reorder_particles(arrived, order)
-    keys%code = got%code(order)
-    keys%previous = got%previous(order)
-    keys%x = got%x(order)
+    call reorder_keys(got, order)
+    keys = got
     work = x_got(order)
     p = arrived
   end subroutine migrate
@@ -487,6 +484,16 @@ contains
       key_after = a%previous(i) > b%previous(j)
     end if
   end function key_after
+
+  !> keys(order(1)), keys(order(2)), ...: the keys permuted as their particles are.
+  pure subroutine reorder_keys(keys, order)
+    type(keys_t), intent(inout) :: keys
+    integer, intent(in) :: order(:)
+
+    keys%code = keys%code(order)
+    keys%previous = keys%previous(order)
+    keys%x = keys%x(order)
+  end subroutine reorder_keys
 
   !> The places of `keys` in increasing key order (a merge sort: the keys arrive as sorted
   !> runs, one per rank).
