@@ -26,6 +26,9 @@ module api_backend
   use particle_fields, only: allocate_particles
   use leapfrog, only: start_leapfrog, predict, kick
   use material_traits, only: material_traits_t
+  use von_mises, only: von_mises_settings_t
+  use krieg, only: krieg_settings_t
+  use drucker_prager, only: drucker_prager_settings_t
   use viscosity, only: limited_midpoint_approach
   implicit none
   private
@@ -237,17 +240,27 @@ contains
   pure integer function kernel_id_of(kernel_name) result(kernel_id)
     character(len=*), intent(in) :: kernel_name
 
-    select case (kernel_name)
-    case ('cubic_spline')
-      kernel_id = kernel_cubic_spline
-    case ('quintic_spline')
-      kernel_id = kernel_quintic_spline
-    case ('wendland_c2')
-      kernel_id = kernel_wendland_c2
-    case default
-      kernel_id = 0          ! unknown
-    end select
+    kernel_id = code_of(kernel_name, [character(len=14) :: 'cubic_spline', 'quintic_spline', 'wendland_c2'], &
+      [kernel_cubic_spline, kernel_quintic_spline, kernel_wendland_c2], 0)
   end function kernel_id_of
+
+  !> codes(k) for the k-th of the names the API takes, `otherwise` for a name not among them.
+  pure integer function code_of(name, names, codes, otherwise) result(code)
+    character(len=*), intent(in) :: name, names(:)
+    integer, intent(in) :: codes(:), otherwise
+    integer :: k
+
+    k = findloc(names, name, dim=1)
+    code = otherwise
+    if (k > 0) code = codes(k)
+  end function code_of
+
+  !> Position-code sort of a sort's name: 'insertion', 'radix', anything else auto.
+  pure integer function sort_id_of(sort) result(sort_id)
+    character(len=*), intent(in) :: sort
+
+    sort_id = code_of(sort, [character(len=9) :: 'insertion', 'radix'], [sort_insertion, sort_radix], sort_auto)
+  end function sort_id_of
 
   !> One neighbour search of fixed points, for tests and benchmarks. Rows come back in the
   !> caller's particle order with neighbours ascending, whatever order the method works in.
@@ -313,32 +326,13 @@ contains
     integer, intent(out) :: status
 
     status = status_ok
-    select case (method)
-    case ('direct')
-      settings%method = search_direct
-    case ('cell_list')
-      settings%method = search_cell_list
-    case ('position_code')
-      settings%method = search_position_code
-    case default
-      status = status_case_error
-    end select
-    select case (kernel_name)
-    case ('quintic_spline')
-      settings%kernel = kernel_quintic_spline
-    case ('wendland_c2')
-      settings%kernel = kernel_wendland_c2
-    case default
-      settings%kernel = kernel_cubic_spline
-    end select
-    select case (sort)
-    case ('insertion')
-      settings%sort = sort_insertion
-    case ('radix')
-      settings%sort = sort_radix
-    case default
-      settings%sort = sort_auto
-    end select
+    settings%method = code_of(method, [character(len=13) :: 'direct', 'cell_list', 'position_code'], &
+      [search_direct, search_cell_list, search_position_code], 0)
+    if (settings%method == 0) status = status_case_error
+    ! an unknown kernel searches with the cubic spline's support
+    settings%kernel = kernel_id_of(kernel_name)
+    if (settings%kernel == 0) settings%kernel = kernel_cubic_spline
+    settings%sort = sort_id_of(sort)
     settings%box_factor = box_factor
     settings%skin_factor = skin_factor
   end subroutine settings_from_names
@@ -477,14 +471,7 @@ contains
     do k = 2, size(codes)
       if (codes(k) < codes(k - 1)) descents = descents + 1
     end do
-    select case (sort)
-    case ('insertion')
-      method = sort_insertion
-    case ('radix')
-      method = sort_radix
-    case default
-      method = sort_auto
-    end select
+    method = sort_id_of(sort)
     call system_clock(t0, rate)
     call sort_codes(codes, order, method, previous_sorted=.true., x=moved, used=used)
     call system_clock(t1)
@@ -534,27 +521,36 @@ contains
 
   !> Drive one material point along a path of velocity gradients L_k (dv_a/dx_b, one per step
   !> of dt), recording after each step the deviator (xx, yy, zz, xy, yz, zx), the pressure and,
-  !> where asked for, the equivalent plastic strain, eps_v and the model's history variable.
+  !> where asked for, the equivalent plastic strain, eps_v and the model's history variable;
+  !> status 2 and nothing driven when the caller found its parameters not `valid`.
   !> Both ways call the solver's point update (material_models: material_point_update):
-  !> - explicit (leapfrog false): s += dt * Jaumann rate, eps_v -= dt tr(L), then the update, so
+  !> - explicit (leapfrog absent or 0): s += dt * Jaumann rate, eps_v -= dt tr(L), then the update, so
   !>   that the state after k steps is the exact sum of k strain increments (the single-element
   !>   checks against closed forms);
-  !> - leapfrog: the solver's own time integration (drive_leapfrog), bit for bit what a particle
+  !> - leapfrog 1: the solver's own time integration (drive_leapfrog), bit for bit what a particle
   !>   of an SPH run fed the same velocity gradients gets.
   !> The elastic and von Mises pressure follows the density, rho_k = rho_{k-1} exp(-dt tr L_k)
   !> (the continuity equation's exact solution; a point has no SPH sum).
-  subroutine drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, plastic_strain, &
-      volume_strain, history)
+  subroutine drive_point(material, valid, dt, velocity_gradients, leapfrog, stress, pressure, status, &
+      plastic_strain, volume_strain, history)
     type(material_settings_t), intent(in) :: material
+    logical, intent(in) :: valid
     real(dp), intent(in) :: dt, velocity_gradients(:, :, :)
-    logical, intent(in) :: leapfrog
+    integer, intent(in), optional :: leapfrog
     real(dp), intent(out) :: stress(:, :), pressure(:)
+    integer, intent(out) :: status
     real(dp), intent(out), optional :: plastic_strain(:), volume_strain(:), history(:)
     type(material_traits_t) :: traits
     real(dp) :: s(6), eps_v, eps_history, strain, p, rho
     integer :: k
+    logical :: solver_steps
 
-    if (leapfrog) then
+    status = status_case_error
+    if (.not. valid) return
+    status = status_ok
+    solver_steps = .false.
+    if (present(leapfrog)) solver_steps = leapfrog /= 0
+    if (solver_steps) then
       call drive_leapfrog(material, dt, velocity_gradients, stress, pressure, plastic_strain, volume_strain, &
         history)
       return
@@ -637,88 +633,55 @@ contains
     end do
   end subroutine drive_leapfrog
 
-  !> model 'elastic' or 'von_mises': the pressure from the density (drive_point); leapfrog: the
-  !> solver's time integration instead of explicit steps (drive_point).
+  !> model 'elastic' or 'von_mises': the pressure from the density (drive_point).
   subroutine backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
-      velocity_gradients, leapfrog, stress, pressure, plastic_strain, status)
+      velocity_gradients, stress, pressure, plastic_strain, status, leapfrog)
     character(len=*), intent(in) :: model
     real(dp), intent(in) :: bulk_modulus, shear_modulus, yield_stress, reference_density, dt
     real(dp), intent(in) :: velocity_gradients(:, :, :)
-    logical, intent(in) :: leapfrog
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:)
     integer, intent(out) :: status
-    type(material_settings_t) :: material
+    integer, intent(in), optional :: leapfrog
+    integer :: code
 
-    status = status_ok
-    select case (model)
-    case ('elastic')
-      material%model = model_elastic
-    case ('von_mises')
-      material%model = model_von_mises
-    case default
-      status = status_case_error
-      return
-    end select
-    material%bulk_modulus = bulk_modulus
-    material%shear_modulus = shear_modulus
-    material%reference_density = reference_density
-    material%von_mises%yield_stress = yield_stress
-    call drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, plastic_strain=plastic_strain)
+    code = code_of(model, [character(len=9) :: 'elastic', 'von_mises'], [model_elastic, model_von_mises], 0)
+    call drive_point(material_settings_t(model=code, bulk_modulus=bulk_modulus, shear_modulus=shear_modulus, &
+      reference_density=reference_density, von_mises=von_mises_settings_t(yield_stress=yield_stress)), &
+      code /= 0, dt, velocity_gradients, leapfrog, stress, pressure, status, plastic_strain=plastic_strain)
   end subroutine backend_material_point
 
   !> A Krieg material point: eps_v integrated from -tr(L), pressure from the loading curve,
   !> return to the J2 = a0 + a1 p + a2 p^2 surface.
   subroutine backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
-      curve_pressure, dt, velocity_gradients, leapfrog, stress, pressure, volumetric_strain, status)
+      curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status, leapfrog)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, dt
     real(dp), intent(in) :: curve_strain(:), curve_pressure(:), velocity_gradients(:, :, :)
-    logical, intent(in) :: leapfrog
     real(dp), intent(out) :: stress(:, :), pressure(:), volumetric_strain(:)
     integer, intent(out) :: status
-    type(material_settings_t) :: material
+    integer, intent(in), optional :: leapfrog
 
-    status = status_ok
-    if (size(curve_strain) < 2) then
-      status = status_case_error
-      return
-    end if
-    material%model = model_krieg
-    material%bulk_modulus = bulk_modulus
-    material%shear_modulus = shear_modulus
-    material%krieg%yield_a0 = a0
-    material%krieg%yield_a1 = a1
-    material%krieg%yield_a2 = a2
-    material%krieg%pressure_cutoff = pressure_cutoff
-    material%krieg%loading_strain = curve_strain
-    material%krieg%loading_pressure = curve_pressure
-    call drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, volume_strain=volumetric_strain)
+    call drive_point(material_settings_t(model=model_krieg, bulk_modulus=bulk_modulus, shear_modulus=shear_modulus, &
+      krieg=krieg_settings_t(yield_a0=a0, yield_a1=a1, yield_a2=a2, pressure_cutoff=pressure_cutoff, &
+      loading_strain=curve_strain, loading_pressure=curve_pressure)), &
+      size(curve_strain) >= 2, dt, velocity_gradients, leapfrog, stress, pressure, status, volume_strain=volumetric_strain)
   end subroutine backend_krieg_point
 
   !> A Drucker-Prager material point: p = K (eps_v - eps_v^p), then the return to the cone.
   !> Tension positive stress = s - p I.
   subroutine backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
-      velocity_gradients, tension_cracking, leapfrog, stress, pressure, plastic_strain, plastic_volume, status)
+      velocity_gradients, tension_cracking, stress, pressure, plastic_strain, plastic_volume, status, leapfrog)
     real(dp), intent(in) :: shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt
     real(dp), intent(in) :: velocity_gradients(:, :, :)
-    logical, intent(in) :: tension_cracking, leapfrog
+    logical, intent(in) :: tension_cracking
     real(dp), intent(out) :: stress(:, :), pressure(:), plastic_strain(:), plastic_volume(:)
     integer, intent(out) :: status
-    type(material_settings_t) :: material
+    integer, intent(in), optional :: leapfrog
 
-    status = status_ok
-    if (shear_modulus <= 0.0_dp .or. bulk_modulus <= 0.0_dp .or. alpha < 0.0_dp .or. k < 0.0_dp) then
-      status = status_case_error
-      return
-    end if
-    material%model = model_drucker_prager
-    material%bulk_modulus = bulk_modulus
-    material%shear_modulus = shear_modulus
-    material%drucker_prager%alpha = alpha
-    material%drucker_prager%k = k
-    material%drucker_prager%alpha_psi = alpha_psi
-    material%drucker_prager%tension_cracking = tension_cracking
-    call drive_point(material, dt, velocity_gradients, leapfrog, stress, pressure, plastic_strain=plastic_strain, &
-      history=plastic_volume)
+    call drive_point(material_settings_t(model=model_drucker_prager, bulk_modulus=bulk_modulus, &
+      shear_modulus=shear_modulus, drucker_prager=drucker_prager_settings_t(alpha=alpha, k=k, alpha_psi=alpha_psi, &
+      tension_cracking=tension_cracking)), &
+      .not. (shear_modulus <= 0.0_dp .or. bulk_modulus <= 0.0_dp .or. alpha < 0.0_dp .or. k < 0.0_dp), &
+      dt, velocity_gradients, leapfrog, stress, pressure, status, plastic_strain=plastic_strain, history=plastic_volume)
   end subroutine backend_drucker_prager_point
 
   !> The traits of material model number `index` (1 to model_count; 0 = how many there are),

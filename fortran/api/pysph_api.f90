@@ -244,6 +244,9 @@ contains
 
   !> One material point driven along velocity gradients L(:, :, k), k = 1..n, with time step dt:
   !> deviatoric stress (xx, yy, zz, xy, yz, zx), pressure and plastic strain after each step.
+  !> leapfrog = 1 (here and in the other points): the solver's own leapfrog stages, bit for bit
+  !> what a particle of an SPH run fed the same velocity gradients gets; 0 (default): explicit
+  !> steps (api_backend: drive_point).
   subroutine api_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, n, &
       velocity_gradients, stress, pressure, plastic_strain, status, leapfrog)
     character(len=*), intent(in) :: model
@@ -253,13 +256,8 @@ contains
     real(dp), intent(out) :: stress(6, n), pressure(n), plastic_strain(n)
     integer, intent(out) :: status
     integer, intent(in), optional :: leapfrog
-    logical :: solver_steps
-    ! leapfrog = 1: the solver's own leapfrog stages, bit for bit what a particle of an SPH run
-    ! fed the same velocity gradients gets; 0 (default): explicit steps (api_backend: drive_point)
-    solver_steps = .false.
-    if (present(leapfrog)) solver_steps = leapfrog /= 0
     call backend_material_point(model, bulk_modulus, shear_modulus, yield_stress, reference_density, dt, &
-      velocity_gradients, solver_steps, stress, pressure, plastic_strain, status)
+      velocity_gradients, stress, pressure, plastic_strain, status, leapfrog)
   end subroutine api_material_point
 
   !> One Krieg material point (pellets, thesis Papers A and C) along velocity gradients
@@ -273,13 +271,8 @@ contains
     real(dp), intent(out) :: stress(6, n), pressure(n), volumetric_strain(n)
     integer, intent(out) :: status
     integer, intent(in), optional :: leapfrog
-    logical :: solver_steps
-    ! leapfrog = 1: the solver's own leapfrog stages, bit for bit what a particle of an SPH run
-    ! fed the same velocity gradients gets; 0 (default): explicit steps (api_backend: drive_point)
-    solver_steps = .false.
-    if (present(leapfrog)) solver_steps = leapfrog /= 0
     call backend_krieg_point(shear_modulus, bulk_modulus, a0, a1, a2, pressure_cutoff, curve_strain, &
-      curve_pressure, dt, velocity_gradients, solver_steps, stress, pressure, volumetric_strain, status)
+      curve_pressure, dt, velocity_gradients, stress, pressure, volumetric_strain, status, leapfrog)
   end subroutine api_krieg_point
 
   !> One Drucker-Prager material point along velocity gradients L(:, :, k), k = 1..n: deviatoric
@@ -294,14 +287,8 @@ contains
     real(dp), intent(out) :: stress(6, n), pressure(n), plastic_strain(n), plastic_volume(n)
     integer, intent(out) :: status
     integer, intent(in), optional :: leapfrog
-    logical :: solver_steps
-    ! leapfrog = 1: the solver's own leapfrog stages, bit for bit what a particle of an SPH run
-    ! fed the same velocity gradients gets; 0 (default): explicit steps (api_backend: drive_point)
-    solver_steps = .false.
-    if (present(leapfrog)) solver_steps = leapfrog /= 0
     call backend_drucker_prager_point(shear_modulus, bulk_modulus, alpha, k, alpha_psi, dt, &
-      velocity_gradients, tension_cracking /= 0, solver_steps, stress, pressure, plastic_strain, &
-      plastic_volume, status)
+      velocity_gradients, tension_cracking /= 0, stress, pressure, plastic_strain, plastic_volume, status, leapfrog)
   end subroutine api_drucker_prager_point
 
   !> Number of OpenMP threads the solver will use (1 without OpenMP).
