@@ -31,6 +31,15 @@ module group_reader
     procedure :: get_choice
   end type group_reader_t
 
+  !> A parameter as found in the group: its table row, its text (the default's where the group
+  !> does not set it), that text's items and the line it stands on.
+  type :: found_t
+    type(param_def_t) :: def
+    character(len=:), allocatable :: raw
+    character(len=256), allocatable :: items(:)
+    integer :: n = 0, line = 0
+  end type found_t
+
 contains
 
   subroutine get_string(self, name, value, error)
@@ -38,28 +47,23 @@ contains
     character(len=*), intent(in) :: name
     character(len=:), allocatable, intent(out) :: value
     type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
-    type(param_def_t) :: def
-    character(len=:), allocatable :: raw
-    character(len=256), allocatable :: items(:)
-    integer :: line, n
+    type(found_t) :: found
 
+    call fetch(self, name, found, error)
     if (allocated(error)) return
-    call lookup(self, name, def, raw, line, error)
-    if (allocated(error)) return
-    call split_items(raw, items, n)
-    if (n /= 1) then
-      call bad_value(self, def, raw, line, 'expected one text value', error)
+    if (found%n /= 1) then
+      call bad_value(self, found, 'expected one text value', error)
       return
     end if
-    value = unquote(trim(items(1)))
-    if (len(def%choices) > 0) then
+    value = unquote(trim(found%items(1)))
+    if (len(found%def%choices) > 0) then
       value = trim(lower_case(value))
-      if (.not. is_choice(value, def%choices)) then
-        call bad_value(self, def, raw, line, 'not an allowed choice', error)
+      if (.not. is_choice(value, found%def%choices)) then
+        call bad_value(self, found, 'not an allowed choice', error)
         return
       end if
     end if
-    call record(self, def, text=value)
+    call record(self, found%def, text=value)
   end subroutine get_string
 
   subroutine get_integer(self, name, value, error)
@@ -67,27 +71,23 @@ contains
     character(len=*), intent(in) :: name
     integer, intent(out) :: value
     type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
-    type(param_def_t) :: def
-    character(len=:), allocatable :: raw
-    character(len=256), allocatable :: items(:)
-    integer :: line, n, iostat
+    type(found_t) :: found
+    integer :: iostat
 
-    if (allocated(error)) return
     value = 0
-    call lookup(self, name, def, raw, line, error)
+    call fetch(self, name, found, error)
     if (allocated(error)) return
-    call split_items(raw, items, n)
     iostat = 1
-    if (n == 1) then
-      if (verify(trim(items(1)), '+-0123456789') == 0) read (items(1), *, iostat=iostat) value
+    if (found%n == 1) then
+      if (verify(trim(found%items(1)), '+-0123456789') == 0) read (found%items(1), *, iostat=iostat) value
     end if
     if (iostat /= 0) then
-      call bad_value(self, def, raw, line, 'expected one integer', error)
+      call bad_value(self, found, 'expected one integer', error)
       return
     end if
-    call check_range(self, def, raw, line, real(value, dp), error)
+    call check_range(self, found, real(value, dp), error)
     if (allocated(error)) return
-    call record(self, def, values=[real(value, dp)])
+    call record(self, found%def, values=[real(value, dp)])
   end subroutine get_integer
 
   subroutine get_real(self, name, value, error)
@@ -95,25 +95,21 @@ contains
     character(len=*), intent(in) :: name
     real(dp), intent(out) :: value
     type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
-    type(param_def_t) :: def
-    character(len=:), allocatable :: raw
-    character(len=256), allocatable :: items(:)
-    integer :: line, n, iostat
+    type(found_t) :: found
+    integer :: iostat
 
-    if (allocated(error)) return
     value = 0.0_dp
-    call lookup(self, name, def, raw, line, error)
+    call fetch(self, name, found, error)
     if (allocated(error)) return
-    call split_items(raw, items, n)
     iostat = 1
-    if (n == 1) call read_number(items(1), value, iostat)
+    if (found%n == 1) call read_number(found%items(1), value, iostat)
     if (iostat /= 0) then
-      call bad_value(self, def, raw, line, 'expected one number', error)
+      call bad_value(self, found, 'expected one number', error)
       return
     end if
-    call check_range(self, def, raw, line, value, error)
+    call check_range(self, found, value, error)
     if (allocated(error)) return
-    call record(self, def, values=[value])
+    call record(self, found%def, values=[value])
   end subroutine get_real
 
   subroutine get_logical(self, name, value, error)
@@ -121,31 +117,28 @@ contains
     character(len=*), intent(in) :: name
     logical, intent(out) :: value
     type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
-    type(param_def_t) :: def
-    character(len=:), allocatable :: raw
-    character(len=256), allocatable :: items(:)
-    integer :: line, n
+    type(found_t) :: found
+    logical :: known
 
-    if (allocated(error)) return
     value = .false.
-    call lookup(self, name, def, raw, line, error)
+    call fetch(self, name, found, error)
     if (allocated(error)) return
-    call split_items(raw, items, n)
-    if (n == 1) then
-      select case (lower_case(trim(items(1))))
+    known = found%n == 1
+    if (known) then
+      select case (lower_case(trim(found%items(1))))
       case ('.true.', 't', '.t.', 'true')
         value = .true.
       case ('.false.', 'f', '.f.', 'false')
         value = .false.
       case default
-        n = 0
+        known = .false.
       end select
     end if
-    if (n /= 1) then
-      call bad_value(self, def, raw, line, 'expected .true. or .false.', error)
+    if (.not. known) then
+      call bad_value(self, found, 'expected .true. or .false.', error)
       return
     end if
-    call record(self, def, values=[merge(1.0_dp, 0.0_dp, value)])
+    call record(self, found%def, values=[merge(1.0_dp, 0.0_dp, value)])
   end subroutine get_logical
 
   !> A vector takes 1 to `dim` components; the rest stay 0.
@@ -155,30 +148,19 @@ contains
     integer, intent(in) :: dim
     real(dp), intent(out) :: value(3)
     type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
-    type(param_def_t) :: def
-    character(len=:), allocatable :: raw
-    character(len=256), allocatable :: items(:)
-    integer :: line, n, iostat, k
+    type(found_t) :: found
 
-    if (allocated(error)) return
     value = 0.0_dp
-    call lookup(self, name, def, raw, line, error)
+    call fetch(self, name, found, error)
     if (allocated(error)) return
-    call split_items(raw, items, n)
-    if (n < 1 .or. n > dim) then
-      call bad_value(self, def, raw, line, 'expected 1 to ' // to_text(dim) // &
-        ' numbers (one per dimension)', error)
+    if (found%n < 1 .or. found%n > dim) then
+      call bad_value(self, found, 'expected 1 to ' // to_text(dim) // ' numbers (one per dimension)', error)
       return
     end if
-    do k = 1, n
-      call read_number(items(k), value(k), iostat)
-      if (iostat /= 0) then
-        call bad_value(self, def, raw, line, "component '" // trim(items(k)) // "' is not a number", error)
-        return
-      end if
-    end do
+    call read_numbers(self, found, 'component ', value(1:found%n), error)
+    if (allocated(error)) return
     ! A single value given for a vector that defaults to 0 sets the first component only.
-    call record(self, def, values=value(1:dim))
+    call record(self, found%def, values=value(1:dim))
   end subroutine get_vector
 
   !> A table column: 2 to 100 numbers.
@@ -187,30 +169,51 @@ contains
     character(len=*), intent(in) :: name
     real(dp), allocatable, intent(out) :: value(:)
     type(error_t), allocatable, intent(inout) :: error   !< already set: nothing is read
-    type(param_def_t) :: def
-    character(len=:), allocatable :: raw
-    character(len=256), allocatable :: items(:)
-    integer :: line, n, iostat, k
+    type(found_t) :: found
 
+    call fetch(self, name, found, error)
     if (allocated(error)) return
-    call lookup(self, name, def, raw, line, error)
-    if (allocated(error)) return
-    call split_items(raw, items, n)
-    if (n < 2 .or. n > 100) then
-      call bad_value(self, def, raw, line, 'expected 2 to 100 numbers, found ' // to_text(n), error)
+    if (found%n < 2 .or. found%n > 100) then
+      call bad_value(self, found, 'expected 2 to 100 numbers, found ' // to_text(found%n), error)
       return
     end if
-    allocate (value(n))
-    do k = 1, n
-      call read_number(items(k), value(k), iostat)
+    allocate (value(found%n))
+    call read_numbers(self, found, 'value ', value, error)
+    if (allocated(error)) return
+    call record(self, found%def, values=value)
+  end subroutine get_list
+
+  !> The parameter's text (or its default) and its items; nothing when `error` is already set.
+  subroutine fetch(self, name, found, error)
+    class(group_reader_t), intent(in) :: self
+    character(len=*), intent(in) :: name
+    type(found_t), intent(out) :: found
+    type(error_t), allocatable, intent(inout) :: error
+
+    if (allocated(error)) return
+    call lookup(self, name, found%def, found%raw, found%line, error)
+    if (allocated(error)) return
+    call split_items(found%raw, found%items, found%n)
+  end subroutine fetch
+
+  !> The found items as numbers (a NaN is refused); `what` names an item in the message.
+  subroutine read_numbers(self, found, what, value, error)
+    class(group_reader_t), intent(in) :: self
+    type(found_t), intent(in) :: found
+    character(len=*), intent(in) :: what
+    real(dp), intent(out) :: value(:)
+    type(error_t), allocatable, intent(inout) :: error
+    integer :: k, iostat
+
+    do k = 1, size(value)
+      call read_number(found%items(k), value(k), iostat)
       if (iostat /= 0 .or. value(k) /= value(k)) then
-        call bad_value(self, def, raw, line, "value " // to_text(k) // " '" // trim(items(k)) // &
-          "' is not a number", error)
+        call bad_value(self, found, what // to_text(k) // " '" // trim(found%items(k)) // "' is not a number", &
+          error)
         return
       end if
     end do
-    call record(self, def, values=value)
-  end subroutine get_list
+  end subroutine read_numbers
 
   !> Find the raw text of a parameter, or its default; fail if a required one is missing.
   subroutine lookup(self, name, def, raw, line, error)
@@ -248,43 +251,40 @@ contains
     raw = def%default
   end subroutine lookup
 
-  subroutine check_range(self, def, raw, line, value, error)
+  subroutine check_range(self, found, value, error)
     class(group_reader_t), intent(in) :: self
-    type(param_def_t), intent(in) :: def
-    character(len=*), intent(in) :: raw
-    integer, intent(in) :: line
+    type(found_t), intent(in) :: found
     real(dp), intent(in) :: value
     type(error_t), allocatable, intent(out) :: error
     logical :: inside
 
     inside = value == value
-    if (def%has_lower) then
-      if (def%lower_inclusive) then
-        inside = inside .and. value >= def%lower
+    if (found%def%has_lower) then
+      if (found%def%lower_inclusive) then
+        inside = inside .and. value >= found%def%lower
       else
-        inside = inside .and. value > def%lower
+        inside = inside .and. value > found%def%lower
       end if
     end if
-    if (def%has_upper) then
-      if (def%upper_inclusive) then
-        inside = inside .and. value <= def%upper
+    if (found%def%has_upper) then
+      if (found%def%upper_inclusive) then
+        inside = inside .and. value <= found%def%upper
       else
-        inside = inside .and. value < def%upper
+        inside = inside .and. value < found%def%upper
       end if
     end if
-    if (.not. inside) call bad_value(self, def, raw, line, 'out of range', error)
+    if (.not. inside) call bad_value(self, found, 'out of range', error)
   end subroutine check_range
 
-  subroutine bad_value(self, def, raw, line, reason, error)
+  subroutine bad_value(self, found, reason, error)
     class(group_reader_t), intent(in) :: self
-    type(param_def_t), intent(in) :: def
-    character(len=*), intent(in) :: raw, reason
-    integer, intent(in) :: line
-    type(error_t), allocatable, intent(out) :: error
+    type(found_t), intent(in) :: found
+    character(len=*), intent(in) :: reason
+    type(error_t), allocatable, intent(inout) :: error
 
-    call fatal_error(error, status_case_error, where(self%path, line) // "&" // self%group%name // &
-      ": " // def%name // " = " // trim(raw) // ": " // reason // "; allowed: " // allowed_text(def) // &
-      " (" // def%help // ", unit " // def%unit // ")")
+    call fatal_error(error, status_case_error, where(self%path, found%line) // "&" // self%group%name // &
+      ": " // found%def%name // " = " // trim(found%raw) // ": " // reason // "; allowed: " // &
+      allowed_text(found%def) // " (" // found%def%help // ", unit " // found%def%unit // ")")
   end subroutine bad_value
 
   subroutine record(self, def, text, values)

@@ -348,19 +348,11 @@ contains
           if (value(k:k) == quote) quote = ' '
           cycle
         end if
-        if (value(k:k) == "'" .or. value(k:k) == '"') then
-          quote = value(k:k)
-          if (.not. in_item) then
-            in_item = .true.
-            start = k
-          end if
-          cycle
-        end if
-        if (value(k:k) /= ',' .and. value(k:k) /= ' ' .and. value(k:k) /= achar(9)) then
-          if (.not. in_item) then
-            in_item = .true.
-            start = k
-          end if
+        if (value(k:k) == "'" .or. value(k:k) == '"') quote = value(k:k)
+        ! anything but a separator belongs to an item (an opening quote starts one too)
+        if (index(', ' // achar(9), value(k:k)) == 0) then
+          if (.not. in_item) start = k
+          in_item = .true.
           cycle
         end if
       end if
