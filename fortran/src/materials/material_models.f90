@@ -29,12 +29,15 @@ module material_models
   private
   public :: material_settings_t, read_material, material_traits, model_traits, model_count
   public :: update_material_state, stress_rates, return_mapping, material_point_update, initial_history
-  public :: has_strength, has_volume_strain, n_history_of
+  public :: traits_of, n_history_of
   public :: model_ideal_gas, model_elastic, model_von_mises, model_drucker_prager, model_krieg
 
   integer, parameter :: model_ideal_gas = 1, model_elastic = 2, model_von_mises = 3
   integer, parameter :: model_drucker_prager = 4, model_krieg = 5
   integer, parameter :: model_count = 5
+  !> Each model's traits (its unit's constant), indexed by the model code above.
+  type(material_traits_t), parameter :: traits_of(model_count) = [ideal_gas_traits, elastic_traits, &
+    von_mises_traits, drucker_prager_traits, krieg_traits]
 
   !> One &material group: what every model has, and the settings of its own model.
   type :: material_settings_t
@@ -61,20 +64,8 @@ contains
     integer, intent(in) :: model
     type(material_traits_t) :: traits
 
-    select case (model)
-    case (model_ideal_gas)
-      traits = ideal_gas_traits
-    case (model_elastic)
-      traits = elastic_traits
-    case (model_von_mises)
-      traits = von_mises_traits
-    case (model_drucker_prager)
-      traits = drucker_prager_traits
-    case (model_krieg)
-      traits = krieg_traits
-    case default
-      traits = material_traits_t()
-    end select
+    traits = material_traits_t()
+    if (model >= 1 .and. model <= model_count) traits = traits_of(model)
   end function model_traits
 
   pure function material_traits(material) result(traits)
@@ -82,22 +73,6 @@ contains
     type(material_traits_t) :: traits
     traits = model_traits(material%model)
   end function material_traits
-
-  !> True if the model carries a deviatoric stress.
-  elemental logical function has_strength(model)
-    integer, intent(in) :: model
-    type(material_traits_t) :: traits
-    traits = model_traits(model)
-    has_strength = traits%strength
-  end function has_strength
-
-  !> True if the model's pressure follows the integrated volumetric strain.
-  elemental logical function has_volume_strain(model)
-    integer, intent(in) :: model
-    type(material_traits_t) :: traits
-    traits = model_traits(model)
-    has_volume_strain = traits%volumetric
-  end function has_volume_strain
 
   !> History variables per particle: the most any material of the case needs (Drucker-Prager
   !> its plastic volumetric strain, Krieg the largest volumetric strain reached).
@@ -263,8 +238,8 @@ contains
     logical :: strength(size(materials)), volumetric(size(materials))
 
     ! the traits once a material, not once a particle
-    strength = has_strength(materials%model)
-    volumetric = has_volume_strain(materials%model)
+    strength = traits_of(materials%model)%strength
+    volumetric = traits_of(materials%model)%volumetric
     !$omp parallel do default(none) shared(materials, p, strength, volumetric) private(i, m) schedule(static) &
     !$omp if(p%n >= parallel_light)
     do i = 1, p%n
@@ -313,8 +288,8 @@ contains
     real(dp) :: strain, s(6), pressure, eps_v, history
     logical :: volumetric, strength_of(size(materials)), volumetric_of(size(materials))
 
-    strength_of = has_strength(materials%model)
-    volumetric_of = has_volume_strain(materials%model)
+    strength_of = traits_of(materials%model)%strength
+    volumetric_of = traits_of(materials%model)%volumetric
     !$omp parallel do default(none) shared(materials, p, kicked, strength_of, volumetric_of) private(i, m, strain, &
     !$omp s, pressure, eps_v, history, volumetric) schedule(static) if(p%n >= parallel_light)
     do i = 1, p%n

@@ -14,7 +14,7 @@ module particle_setup
     shape_disc, shape_cylinder, shape_file, shape_segment
   use particles, only: particles_t, type_real, type_fixed, type_virtual
   use particle_fields, only: allocate_particles
-  use material_models, only: has_strength, has_volume_strain, n_history_of, initial_history
+  use material_models, only: traits_of, n_history_of, initial_history
   implicit none
   private
   public :: create_particles
@@ -59,10 +59,10 @@ contains
       total = total + count
     end do
 
-    call allocate_particles(p, total, dim, any(has_strength(case%materials%model)), &
-      case%sph%artificial_stress > 0.0_dp .and. any(has_strength(case%materials%model)), &
+    call allocate_particles(p, total, dim, any(traits_of(case%materials%model)%strength), &
+      case%sph%artificial_stress > 0.0_dp .and. any(traits_of(case%materials%model)%strength), &
       n_history_of(case%materials), walls=any(case%generators%wall), &
-      volumetric=any(has_volume_strain(case%materials%model)), corrected=case%sph%gradient_correction /= correction_none)
+      volumetric=any(traits_of(case%materials%model)%volumetric), corrected=case%sph%gradient_correction /= correction_none)
     p%axisymmetric = case%run%axisymmetric
     next = 0
     do g = 1, size(case%generators)
@@ -98,7 +98,7 @@ contains
           if (gen%fixed) p%v(1:dim, next) = 0.0_dp
           associate (mat => case%materials(gen%material_index))
             ! eps_v = ln(rho/rho0) of the initial state; Krieg starts on its loading curve
-            if (has_volume_strain(mat%model)) then
+            if (traits_of(mat%model)%volumetric) then
               p%volume_strain(next) = log(gen%density / mat%reference_density)
               p%history(1, next) = initial_history(mat, p%volume_strain(next))
             end if
