@@ -115,16 +115,13 @@ contains
     type(sweep_t) :: sweep
 
     call prepare_sweep(p, sph, kernel_id, gradient_sums, sweep)
-    if (sweep%plain) then
-      call plain_sweep(pairs, wall_pairs, sph, gravity, sweep, p)
-    else
-      call general_sweep(pairs, wall_pairs, sph, gravity, sweep, p)
-    end if
+    call sweep_pairs(pairs, wall_pairs, sph, gravity, sweep, p)
   end subroutine momentum_and_energy
 
-  !> The sweep of Cartesian particles without corrections or wall particles (add_plain_pairs),
-  !> mirror images included.
-  subroutine plain_sweep(pairs, wall_pairs, sph, gravity, sweep, p)
+  !> Every particle's pairs: the plain loop (add_plain_pairs) for Cartesian particles without
+  !> corrections or wall particles, else the general one (add_neighbour_pairs); then the mirror
+  !> images.
+  subroutine sweep_pairs(pairs, wall_pairs, sph, gravity, sweep, p)
     type(pair_list_t), intent(in) :: pairs
     type(wall_pairs_t), intent(in) :: wall_pairs
     type(sph_settings_t), intent(in) :: sph
@@ -138,34 +135,6 @@ contains
     !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, sweep, gravity) &
     !$omp private(i, sums, grad_v, divergence) schedule(static) if(p%n >= parallel_pairs)
     do i = 1, p%n
-      sums = particle_sums_t()
-      grad_v = 0.0_dp
-      divergence = 0.0_dp
-      call add_plain_pairs(i, pairs, sweep, sph, p, sums%acc, sums%de, grad_v, divergence)
-      if (sweep%fuse) then
-        p%grad_v(:, :, i) = grad_v
-        p%drho(i) = -divergence
-      end if
-      if (wall_pairs%start(i + 1) > wall_pairs%start(i)) call add_image_pairs(i, wall_pairs, sweep, sph, p, sums)
-      call finish_particle(i, gravity, sums, p)
-    end do
-    !$omp end parallel do
-  end subroutine plain_sweep
-
-  !> The sweep of rings, corrected gradients and wall particles (add_neighbour_pairs).
-  subroutine general_sweep(pairs, wall_pairs, sph, gravity, sweep, p)
-    type(pair_list_t), intent(in) :: pairs
-    type(wall_pairs_t), intent(in) :: wall_pairs
-    type(sph_settings_t), intent(in) :: sph
-    real(dp), intent(in) :: gravity(3)
-    type(sweep_t), intent(in) :: sweep
-    type(particles_t), intent(inout) :: p
-    type(particle_sums_t) :: sums
-    integer :: i
-
-    !$omp parallel do default(none) shared(pairs, wall_pairs, sph, p, sweep, gravity) private(i, sums) &
-    !$omp schedule(static) if(p%n >= parallel_pairs)
-    do i = 1, p%n
       if (p%has_walls) then
         if (p%ptype(i) == type_virtual) then
           p%a(:, i) = 0.0_dp
@@ -174,12 +143,22 @@ contains
         end if
       end if
       sums = particle_sums_t()
-      call add_neighbour_pairs(i, pairs, sweep, sph, p, sums)
+      if (sweep%plain) then
+        grad_v = 0.0_dp
+        divergence = 0.0_dp
+        call add_plain_pairs(i, pairs, sweep, sph, p, sums%acc, sums%de, grad_v, divergence)
+        if (sweep%fuse) then
+          p%grad_v(:, :, i) = grad_v
+          p%drho(i) = -divergence
+        end if
+      else
+        call add_neighbour_pairs(i, pairs, sweep, sph, p, sums)
+      end if
       if (wall_pairs%start(i + 1) > wall_pairs%start(i)) call add_image_pairs(i, wall_pairs, sweep, sph, p, sums)
       call finish_particle(i, gravity, sums, p)
     end do
     !$omp end parallel do
-  end subroutine general_sweep
+  end subroutine sweep_pairs
 
   !> Particle i's rates from its sums: a wall only pushes (if on balance its pairs would pull
   !> the particle, it lets go), the rings' hoop terms, gravity, the wall contact.
