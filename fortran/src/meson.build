@@ -12,6 +12,7 @@ srcs += files(
   'search/cell_list.f90',
   'search/position_code.f90',
   'search/neighbour_search.f90',
+  'parallel/comm.f90',
   'parallel/domain.f90',
   'case/namelist_parser.f90',
   'case/case_type.f90',
@@ -54,7 +55,7 @@ srcs += files(
 srcs += configure_file(input: 'core/version.f90.in', output: 'version.f90',
   configuration: {'VERSION': meson.project_version()})
 
-# One communication layer: MPI's, or the one-rank layer of a build without MPI.
+# One implementation of module comm: MPI's, or the one-rank submodule of a build without MPI.
 if mpi_dep.found()
   srcs += files('parallel/comm_mpi.f90')
 else

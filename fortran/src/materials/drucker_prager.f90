@@ -38,7 +38,7 @@ module drucker_prager
   !> f = sqrt(J2) + alpha I1 - k; alpha_psi of the plastic potential
   type :: drucker_prager_settings_t
     real(dp) :: alpha = 0.0_dp, k = 0.0_dp, alpha_psi = 0.0_dp
-    logical :: tension_cracking               !< past the apex, back to the apex
+    logical :: tension_cracking = .false.     !< past the apex, back to the apex
   end type drucker_prager_settings_t
 
   type(material_traits_t), parameter :: drucker_prager_traits = material_traits_t(name='drucker_prager', &

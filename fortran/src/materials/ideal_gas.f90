@@ -9,7 +9,7 @@ module ideal_gas
   public :: ideal_gas_state, ideal_gas_settings_t, read_ideal_gas, ideal_gas_traits, ideal_gas_parameters
 
   type :: ideal_gas_settings_t
-    real(dp) :: gamma
+    real(dp) :: gamma = 0.0_dp
   end type ideal_gas_settings_t
 
   type(material_traits_t), parameter :: ideal_gas_traits = material_traits_t(name='ideal_gas')

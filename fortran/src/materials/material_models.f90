@@ -41,8 +41,8 @@ module material_models
 
   !> One &material group: what every model has, and the settings of its own model.
   type :: material_settings_t
-    integer :: id
-    integer :: model
+    integer :: id = 0
+    integer :: model = 0      !< none until the reader (or the API) sets it
     real(dp) :: reference_density = 0.0_dp
     real(dp) :: bulk_modulus = 0.0_dp
     real(dp) :: shear_modulus = 0.0_dp

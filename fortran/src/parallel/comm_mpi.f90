@@ -1,56 +1,32 @@
-!> The communication layer of an MPI build (mpi_f08). The solver asks this module, and only
-!> this one, about ranks; the serial build compiles comm_serial.f90 instead, with the same
-!> interface. MPI is started only when an MPI launcher started the program (its environment
-!> says how many ranks there are): a plain `sphsim CASE` and the Python extension stay one
-!> process without MPI, and every call below then acts on one rank.
-module comm
+!> The communication layer of an MPI build (module comm's interface, mpi_f08). MPI is started
+!> only when an MPI launcher started the program (its environment says how many ranks there
+!> are): a plain `sphsim CASE` and the Python extension stay one process without MPI, and every
+!> call below then acts on one rank.
+submodule (comm) comm_mpi
   use mpi_f08
-  use kinds, only: dp, i8
   implicit none
-  private
-  public :: comm_init, comm_finalize, comm_rank, comm_size, comm_active, comm_built_with_mpi, comm_library
-  public :: comm_min, comm_max, comm_sum, comm_any, comm_allgather, comm_alltoall, comm_alltoallv
-  public :: comm_exchange, comm_gatherv, comm_bcast_text, comm_time
 
   logical, save :: started = .false.
   integer, save :: my_rank = 0, n_ranks = 1
 
-  interface comm_min
-    module procedure min_real, min_int
-  end interface comm_min
-  interface comm_max
-    module procedure max_real, max_int
-  end interface comm_max
-  interface comm_sum
-    module procedure sum_real, sum_int, sum_int8
-  end interface comm_sum
-  interface comm_allgather
-    module procedure allgather_int, allgather_real, allgather_int8
-  end interface comm_allgather
-  interface comm_alltoallv
-    module procedure alltoallv_real, alltoallv_int8
-  end interface comm_alltoallv
-
 contains
 
-  logical function comm_built_with_mpi()
+  module procedure comm_built_with_mpi
     comm_built_with_mpi = .true.
-  end function comm_built_with_mpi
+  end procedure comm_built_with_mpi
 
-  !> The MPI library's own name and version (for `sphsim --version`).
-  function comm_library() result(text)
-    character(len=:), allocatable :: text
+  module procedure comm_library
     character(len=MPI_MAX_LIBRARY_VERSION_STRING) :: version
     integer :: length
 
     call MPI_Get_library_version(version, length)
     text = version(1:min(length, index(version(1:length) // new_line('a'), new_line('a')) - 1))
-  end function comm_library
+  end procedure comm_library
 
   !> Start MPI when a launcher started this process on several ranks (Open MPI:
   !> OMPI_COMM_WORLD_SIZE; MPICH, Intel MPI: PMI_SIZE); otherwise (no launcher, or one rank)
   !> stay serial.
-  subroutine comm_init()
+  module procedure comm_init
     character(len=*), parameter :: names(2) = [character(len=20) :: 'OMPI_COMM_WORLD_SIZE', 'PMI_SIZE']
     character(len=32) :: text
     integer :: k, length, status, ranks, provided
@@ -69,113 +45,68 @@ contains
     started = .true.
     call MPI_Comm_rank(MPI_COMM_WORLD, my_rank)
     call MPI_Comm_size(MPI_COMM_WORLD, n_ranks)
-  end subroutine comm_init
+  end procedure comm_init
 
-  subroutine comm_finalize()
+  module procedure comm_finalize
     if (started) call MPI_Finalize()
     started = .false.
-  end subroutine comm_finalize
+  end procedure comm_finalize
 
-  integer function comm_rank()
+  module procedure comm_rank
     comm_rank = my_rank
-  end function comm_rank
+  end procedure comm_rank
 
-  integer function comm_size()
+  module procedure comm_size
     comm_size = n_ranks
-  end function comm_size
+  end procedure comm_size
 
-  !> Whether there is more than one rank.
-  logical function comm_active()
+  module procedure comm_active
     comm_active = started .and. n_ranks > 1
-  end function comm_active
+  end procedure comm_active
 
-  real(dp) function comm_time()
+  module procedure comm_time
     comm_time = MPI_Wtime()
-  end function comm_time
+  end procedure comm_time
 
-  real(dp) function min_real(value) result(out)
-    real(dp), intent(in) :: value
-    out = reduce_real(value, MPI_MIN)
-  end function min_real
-
-  real(dp) function max_real(value) result(out)
-    real(dp), intent(in) :: value
-    out = reduce_real(value, MPI_MAX)
-  end function max_real
-
-  real(dp) function sum_real(value) result(out)
-    real(dp), intent(in) :: value
-    out = reduce_real(value, MPI_SUM)
-  end function sum_real
-
-  integer function min_int(value) result(out)
-    integer, intent(in) :: value
-    out = reduce_int(value, MPI_MIN)
-  end function min_int
-
-  integer function max_int(value) result(out)
-    integer, intent(in) :: value
-    out = reduce_int(value, MPI_MAX)
-  end function max_int
-
-  integer function sum_int(value) result(out)
-    integer, intent(in) :: value
-    out = reduce_int(value, MPI_SUM)
-  end function sum_int
-
-  integer(i8) function sum_int8(value) result(out)
-    integer(i8), intent(in) :: value
+  module procedure sum_int8
     out = value
     if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER8, MPI_SUM, MPI_COMM_WORLD)
-  end function sum_int8
+  end procedure sum_int8
 
-  !> `value` combined over every rank by `op` (one rank: the value itself).
-  real(dp) function reduce_real(value, op) result(out)
-    real(dp), intent(in) :: value
-    type(MPI_Op), intent(in) :: op
+  module procedure reduce_real
     out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_DOUBLE_PRECISION, op, MPI_COMM_WORLD)
-  end function reduce_real
+    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_DOUBLE_PRECISION, operation_of(op), MPI_COMM_WORLD)
+  end procedure reduce_real
 
-  integer function reduce_int(value, op) result(out)
-    integer, intent(in) :: value
-    type(MPI_Op), intent(in) :: op
+  module procedure reduce_int
     out = value
-    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER, op, MPI_COMM_WORLD)
-  end function reduce_int
+    if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_INTEGER, operation_of(op), MPI_COMM_WORLD)
+  end procedure reduce_int
 
-  logical function comm_any(value) result(out)
-    logical, intent(in) :: value
+  module procedure comm_any
     out = value
     if (comm_active()) call MPI_Allreduce(value, out, 1, MPI_LOGICAL, MPI_LOR, MPI_COMM_WORLD)
-  end function comm_any
+  end procedure comm_any
 
-  !> Every rank's `values` side by side: out(:, r + 1) is rank r's.
-  subroutine allgather_int(values, out)
-    integer, intent(in) :: values(:)
-    integer, allocatable, intent(out) :: out(:, :)
+  module procedure allgather_int
     allocate (out(size(values), n_ranks))
     if (comm_active()) then
       call MPI_Allgather(values, size(values), MPI_INTEGER, out, size(values), MPI_INTEGER, MPI_COMM_WORLD)
     else
       out(:, 1) = values
     end if
-  end subroutine allgather_int
+  end procedure allgather_int
 
-  subroutine allgather_int8(values, out)
-    integer(i8), intent(in) :: values(:)
-    integer(i8), allocatable, intent(out) :: out(:, :)
+  module procedure allgather_int8
     allocate (out(size(values), n_ranks))
     if (comm_active()) then
       call MPI_Allgather(values, size(values), MPI_INTEGER8, out, size(values), MPI_INTEGER8, MPI_COMM_WORLD)
     else
       out(:, 1) = values
     end if
-  end subroutine allgather_int8
+  end procedure allgather_int8
 
-  subroutine allgather_real(values, out)
-    real(dp), intent(in) :: values(:)
-    real(dp), allocatable, intent(out) :: out(:, :)
+  module procedure allgather_real
     allocate (out(size(values), n_ranks))
     if (comm_active()) then
       call MPI_Allgather(values, size(values), MPI_DOUBLE_PRECISION, out, size(values), MPI_DOUBLE_PRECISION, &
@@ -183,22 +114,14 @@ contains
     else
       out(:, 1) = values
     end if
-  end subroutine allgather_real
+  end procedure allgather_real
 
-  !> send(r + 1) values go to rank r; returns what each rank sends here.
-  function comm_alltoall(send) result(received)
-    integer, intent(in) :: send(:)
-    integer :: received(size(send))
+  module procedure comm_alltoall
     received = send
     if (comm_active()) call MPI_Alltoall(send, 1, MPI_INTEGER, received, 1, MPI_INTEGER, MPI_COMM_WORLD)
-  end function comm_alltoall
+  end procedure comm_alltoall
 
-  !> Personalised all-to-all: send_counts(r + 1) values of `send`, in rank order, go to rank r;
-  !> `received` holds what comes from each rank, in rank order.
-  subroutine alltoallv_real(send, send_counts, received, receive_counts)
-    real(dp), intent(in) :: send(:)
-    integer, intent(in) :: send_counts(:), receive_counts(:)
-    real(dp), allocatable, intent(out) :: received(:)
+  module procedure alltoallv_real
 
     allocate (received(sum(receive_counts)))
     if (.not. comm_active()) then
@@ -207,12 +130,9 @@ contains
     end if
     call MPI_Alltoallv(send, send_counts, offsets(send_counts), MPI_DOUBLE_PRECISION, received, receive_counts, &
       offsets(receive_counts), MPI_DOUBLE_PRECISION, MPI_COMM_WORLD)
-  end subroutine alltoallv_real
+  end procedure alltoallv_real
 
-  subroutine alltoallv_int8(send, send_counts, received, receive_counts)
-    integer(i8), intent(in) :: send(:)
-    integer, intent(in) :: send_counts(:), receive_counts(:)
-    integer(i8), allocatable, intent(out) :: received(:)
+  module procedure alltoallv_int8
 
     allocate (received(sum(receive_counts)))
     if (.not. comm_active()) then
@@ -221,14 +141,10 @@ contains
     end if
     call MPI_Alltoallv(send, send_counts, offsets(send_counts), MPI_INTEGER8, received, receive_counts, &
       offsets(receive_counts), MPI_INTEGER8, MPI_COMM_WORLD)
-  end subroutine alltoallv_int8
+  end procedure alltoallv_int8
 
-  !> Neighbour exchange: like alltoallv, but only the ranks with something to send or receive
-  !> talk, by non-blocking point-to-point messages (a halo has a few neighbours, not all ranks).
-  subroutine comm_exchange(send, send_counts, received, receive_counts)
-    real(dp), intent(in), contiguous, target, asynchronous :: send(:)
-    integer, intent(in) :: send_counts(:), receive_counts(:)
-    real(dp), intent(inout), contiguous, target, asynchronous :: received(:)
+  !> Non-blocking point-to-point messages between the ranks that have something to exchange.
+  module procedure comm_exchange
     type(MPI_Request), allocatable :: requests(:)
     integer, allocatable :: send_at(:), receive_at(:)
     integer :: r, used
@@ -254,13 +170,9 @@ contains
         requests(used))
     end do
     call MPI_Waitall(used, requests(1:used), MPI_STATUSES_IGNORE)
-  end subroutine comm_exchange
+  end procedure comm_exchange
 
-  !> Rank 0 receives every rank's `values` one after another (rank order); other ranks get an
-  !> empty array.
-  subroutine comm_gatherv(values, gathered)
-    real(dp), intent(in) :: values(:)
-    real(dp), allocatable, intent(out) :: gathered(:)
+  module procedure comm_gatherv
     integer, allocatable :: counts(:, :)
     integer :: counts_flat(n_ranks)
 
@@ -277,12 +189,9 @@ contains
     end if
     call MPI_Gatherv(values, size(values), MPI_DOUBLE_PRECISION, gathered, counts_flat, offsets(counts_flat), &
       MPI_DOUBLE_PRECISION, 0, MPI_COMM_WORLD)
-  end subroutine comm_gatherv
+  end procedure comm_gatherv
 
-  !> Rank `root`'s text on every rank.
-  subroutine comm_bcast_text(text, root)
-    character(len=:), allocatable, intent(inout) :: text
-    integer, intent(in) :: root
+  module procedure comm_bcast_text
     integer :: length
 
     if (.not. comm_active()) return
@@ -294,7 +203,22 @@ contains
       allocate (character(len=length) :: text)
     end if
     if (length > 0) call MPI_Bcast(text, length, MPI_CHARACTER, root, MPI_COMM_WORLD)
-  end subroutine comm_bcast_text
+  end procedure comm_bcast_text
+
+  !> The MPI operation of an operation code of module comm.
+  function operation_of(op) result(operation)
+    integer, intent(in) :: op
+    type(MPI_Op) :: operation
+
+    select case (op)
+    case (op_min)
+      operation = MPI_MIN
+    case (op_max)
+      operation = MPI_MAX
+    case default
+      operation = MPI_SUM
+    end select
+  end function operation_of
 
   pure function offsets(counts) result(at)
     integer, intent(in) :: counts(:)
@@ -308,4 +232,4 @@ contains
     end do
   end function offsets
 
-end module comm
+end submodule comm_mpi
