@@ -59,13 +59,19 @@ def write_case(name: str, steps: int, folder: Path) -> Path:
     else:
         for group in case.particles:
             group["spacing"] = 0.025
+    return write_steps(case, steps, folder / f"{name}_{steps}.nml")
+
+
+def write_steps(case: Case, steps: int, path: Path) -> Path:
+    """Write `case` to `path` to run `steps` steps with no frames between, beside copies of the
+    files the shipped cases read (so their relative references resolve)."""
     case.run["n_steps"] = steps
     case.run["t_end"] = None
     case.run["output_interval"] = 0.0
     for other in (ROOT / "cases").iterdir():
         if other.is_file() and other.suffix not in (".nml", ".md", ".py", ".toml"):
-            shutil.copy2(other, folder / other.name)
-    return case.write(folder / f"{name}_{steps}.nml")
+            shutil.copy2(other, path.parent / other.name)
+    return case.write(path)
 
 
 def run_once(case: Path, ranks: int, threads: int, out: Path) -> dict:

@@ -110,14 +110,8 @@ def build_case(name: str, steps: int, folder: Path, coarser: float = 1.0) -> Pat
     if coarser != 1.0:
         for group in case.particles:
             group["spacing"] = float(group["spacing"]) * coarser
-    case.run["n_steps"] = steps
-    case.run["t_end"] = None
-    case.run["output_interval"] = 0.0
-    for other in (ROOT / "cases").iterdir():
-        if other.is_file() and other.suffix not in (".nml", ".md", ".py", ".toml"):
-            shutil.copy2(other, folder / other.name)
     suffix = "" if coarser == 1.0 else f"_x{coarser:g}"
-    return case.write(folder / f"{name}{suffix}_{steps}.nml")
+    return mpi_scaling.write_steps(case, steps, folder / f"{name}{suffix}_{steps}.nml")
 
 
 def sphsim() -> str:
