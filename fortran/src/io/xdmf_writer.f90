@@ -302,7 +302,8 @@ contains
     character(len=*), intent(in) :: group, name, n
     integer, intent(inout) :: status
 
-    call put_function(unit, sidecar, group, n, 12, '$0 - $1', n, [character(len=len(name)) :: name, 'p'], status)
+    ! a constant length: gfortran's -fcheck=all refuses the mixed lengths under len(name)
+    call put_function(unit, sidecar, group, n, 12, '$0 - $1', n, [character(len=32) :: name, 'p'], status)
   end subroutine put_normal
 
   !> A zero component (the out-of-plane shears of plane strain), without storing zeros.
