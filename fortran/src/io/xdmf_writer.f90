@@ -301,9 +301,13 @@ contains
     type(xdmf_sidecar_t), intent(in) :: sidecar
     character(len=*), intent(in) :: group, name, n
     integer, intent(inout) :: status
+    ! set one by one: gfortran's array constructor of a character type-spec with this dummy
+    ! wrote past its buffer (valgrind, debug build)
+    character(len=len(name)) :: names(2)
 
-    ! a constant length: gfortran's -fcheck=all refuses the mixed lengths under len(name)
-    call put_function(unit, sidecar, group, n, 12, '$0 - $1', n, [character(len=32) :: name, 'p'], status)
+    names(1) = name
+    names(2) = 'p'
+    call put_function(unit, sidecar, group, n, 12, '$0 - $1', n, names, status)
   end subroutine put_normal
 
   !> A zero component (the out-of-plane shears of plane strain), without storing zeros.
